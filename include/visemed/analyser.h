@@ -1,0 +1,168 @@
+/* visemed — pitch and intensity analyser.
+ *
+ * The analyser turns a mono PCM stream, pushed in chunks of any size, into a
+ * track at a fixed hop (10 ms by default): per frame an F0 estimate with a
+ * voicing decision and an intensity in dB.  Every later stage of visemed reads
+ * this track: the expressive model takes the mean F0 and intensity of each
+ * phoneme and the clip statistics they are compared against.
+ *
+ * Pitch: Boersma's autocorrelation method (as in Praat's "To Pitch (ac)"),
+ * run on the signal decimated to 8-16 kHz, with a fixed-lag Viterbi path
+ * finder so that it can run live.  Intensity: Praat's "To Intensity" (mean
+ * energy under a Kaiser-like window of 6.4 / f0_min seconds, mean removed).
+ * docs/ANALYSER.md explains the choices; src/pitch.c and src/intensity.c cite
+ * the sources.
+ *
+ * Units: intensity_db is dB re 2e-5, with a full-scale sample value (1.0 for
+ * float input, 32768 for 16-bit input) taken as one unit of pressure, so a
+ * full-scale sine reads 10*log10(0.5 / 4e-10) = 90.97 dB.  This is exactly
+ * what Praat reports for the same file.
+ *
+ * Frame n stands for media time (n + 0.5) * time_step_s: the centre of its
+ * analysis windows, counted from the first sample pushed.
+ *
+ * Thread safety: an analyser is owned by one thread at a time; nothing is
+ * shared between analysers except FFTW plans, which are created on the
+ * creating thread.
+ *
+ * Real-time safety: all memory is allocated in vm_analyser_new().  The
+ * functions marked [RT] never allocate, lock, log or do I/O, and take time
+ * bounded by the number of samples and frames involved.
+ */
+#ifndef VISEMED_ANALYSER_H
+#define VISEMED_ANALYSER_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Analyser settings.  Fill with vm_analyser_config_init() and change what you
+ * need, so that new fields keep their defaults. */
+struct vm_analyser_config {
+	double sample_rate_hz; /* 8000 ... 48000 */
+	double time_step_s;    /* hop between frames; default 0.01 */
+	double f0_min_hz;      /* pitch floor; default 75 */
+	double f0_max_hz;      /* pitch ceiling; default 600 */
+	/* Boersma (1993) / Praat path-finder constants, Praat's defaults. */
+	double silence_threshold;    /* 0.03 */
+	double voicing_threshold;    /* 0.45 */
+	double octave_cost;          /* 0.01 per octave */
+	double octave_jump_cost;     /* 0.35 */
+	double voiced_unvoiced_cost; /* 0.14 */
+	/* Frames the path finder waits before deciding a frame (live latency:
+	 * path_lag_frames * time_step_s).  Default 5. */
+	int path_lag_frames;
+	/* Finished frames kept for the interval and statistics queries.
+	 * Default 10 s. */
+	double history_s;
+	/* The "global peak" that Praat takes over the whole file, for the
+	 * silence threshold, is taken over this much recent audio.
+	 * Default 10 s. */
+	double peak_window_s;
+};
+
+/* One finished frame of the track. */
+struct vm_track_frame {
+	double time_s;      /* media time of the window centre */
+	float f0_hz;        /* 0 when unvoiced */
+	float strength;     /* normalised autocorrelation of the chosen path, 0..1 */
+	float intensity_db; /* dB re 2e-5 (see above); -300 for digital silence */
+	bool voiced;
+};
+
+/* Mean values over an interval of media time. */
+struct vm_interval_stats {
+	size_t n_frames;     /* frames whose centre lies in the interval */
+	size_t n_voiced;     /* of those, voiced */
+	double f0_mean_hz;   /* mean over the voiced frames; 0 when n_voiced == 0 */
+	double intensity_db; /* energy mean (as Praat's "Get mean", energy
+	                      * averaging); -300 when n_frames == 0 */
+};
+
+/* Statistics of the recent past, for the expressive model's reference range.
+ * All values are over voiced frames only (silence has no meaningful pitch,
+ * and its intensity would drag the range down to -300 dB). */
+struct vm_clip_stats {
+	size_t n_voiced;
+	double f0_min_hz, f0_max_hz, f0_mean_hz;
+	double f0_lo_hz, f0_hi_hz; /* the requested low / high percentiles */
+	double intensity_min_db, intensity_max_db, intensity_mean_db;
+	double intensity_lo_db, intensity_hi_db;
+};
+
+struct vm_analyser;
+
+/* Fills *config with the defaults above, for the given rate. */
+void vm_analyser_config_init(struct vm_analyser_config *config, double sample_rate_hz);
+
+/* Checks a configuration.  Returns 0, or -EINVAL and points *why at a static
+ * one-line reason. */
+int vm_analyser_config_check(const struct vm_analyser_config *config, const char **why);
+
+/* Creates an analyser.  Returns 0 and stores it in *out, or a negative errno
+ * (-EINVAL for a bad configuration, -ENOMEM) and leaves *out untouched.
+ * Main thread only: may create FFTW plans. */
+int vm_analyser_new(const struct vm_analyser_config *config, struct vm_analyser **out);
+
+/* Frees the analyser and everything it owns.  NULL is allowed. */
+void vm_analyser_free(struct vm_analyser *a);
+
+/* Back to the state right after creation (a new stream), without allocating.
+ * [RT] */
+void vm_analyser_reset(struct vm_analyser *a);
+
+/* Appends samples to the stream and analyses every frame that became
+ * computable.  16-bit samples are scaled by 1/32768.  Returns 0, or -EPIPE
+ * after vm_analyser_finish().  [RT] */
+int vm_analyser_push_s16(struct vm_analyser *a, const int16_t *samples, size_t n);
+int vm_analyser_push_f32(struct vm_analyser *a, const float *samples, size_t n);
+
+/* Ends the stream: the frames whose centre lies before the end of the audio
+ * are completed as if silence followed, and the path finder decides them all.
+ * Further pushes fail until vm_analyser_reset().  [RT] */
+void vm_analyser_finish(struct vm_analyser *a);
+
+/* Number of finished frames since the start of the stream (frames 0 ..
+ * count-1 are final; the oldest may have left the history).  [RT] */
+size_t vm_analyser_frames_ready(const struct vm_analyser *a);
+
+/* Copies finished frame `index`.  Returns 0, -ERANGE if it is not finished
+ * yet or no longer kept.  [RT] */
+int vm_analyser_frame(const struct vm_analyser *a, size_t index, struct vm_track_frame *out);
+
+/* Samples pushed so far (not counting the silence added by finish). [RT] */
+uint64_t vm_analyser_samples(const struct vm_analyser *a);
+
+/* Media time up to which the track is final: frames with time_s below it are
+ * all ready.  [RT] */
+double vm_analyser_final_until_s(const struct vm_analyser *a);
+
+/* How much audio past a frame's centre the analyser needs before that frame
+ * is final: half the longest window plus the path-finder lag.  [RT] */
+double vm_analyser_latency_s(const struct vm_analyser *a);
+
+/* Media time of frame n's centre. */
+double vm_analyser_frame_time_s(const struct vm_analyser *a, size_t n);
+
+/* Means over the finished frames whose centre lies in [t0_s, t1_s).  Frames
+ * not finished yet or no longer kept are left out (n_frames tells how many
+ * were used).  [RT] */
+void vm_analyser_interval(const struct vm_analyser *a, double t0_s, double t1_s,
+			  struct vm_interval_stats *out);
+
+/* Statistics over the voiced finished frames in [t_end_s - window_s, t_end_s),
+ * with the low and high percentiles lo_pct and hi_pct (0..100, e.g. 5 and
+ * 95).  window_s is clipped to the history.  [RT] (uses scratch memory sized
+ * at creation, so it must not be called from two threads at once). */
+void vm_analyser_stats(struct vm_analyser *a, double t_end_s, double window_s, double lo_pct,
+		       double hi_pct, struct vm_clip_stats *out);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

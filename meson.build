@@ -1,0 +1,23 @@
+project('visemed', 'c',
+  version: '0.1.0',
+  license: 'MIT',
+  meson_version: '>= 0.63',
+  default_options: ['c_std=c11', 'warning_level=3', 'buildtype=debugoptimized'])
+
+cc = meson.get_compiler('c')
+add_project_arguments('-D_GNU_SOURCE', language: 'c')
+add_project_arguments(cc.get_supported_arguments(
+  '-Wshadow', '-Wstrict-prototypes', '-Wmissing-prototypes', '-Wno-unused-parameter',
+  '-Wformat=2', '-Wvla', '-Wimplicit-fallthrough'), language: 'c')
+
+m_dep = cc.find_library('m')
+fftw_dep = dependency('fftw3f')
+cjson_dep = dependency('libcjson')
+sndfile_dep = dependency('sndfile')
+threads_dep = dependency('threads')
+
+inc = include_directories('include', 'src')
+
+subdir('src')
+subdir('tests')
+subdir('bench')

@@ -1,0 +1,96 @@
+/* visemed — short-term intensity.
+ *
+ * Follows Praat's Sound: To Intensity (P. Boersma, Praat manual, "Intensity"):
+ * the window is 6.4 / f0_min seconds long (effective duration 3.2 / f0_min),
+ * shaped I0((2 pi^2 + 0.5) sqrt(1 - x^2)) for x in -1..1 (a Kaiser window,
+ * side lobes below -190 dB), so that pitch periods down to f0_min are
+ * smoothed out.  The mean of the window is subtracted first ("subtract mean
+ * pressure"), then intensity = sum w (x - mean)^2 / sum w, in dB re
+ * (2e-5)^2.  Digital silence reads -300 dB, as in Praat.
+ */
+#include <math.h>
+#include <stdlib.h>
+
+#include "intensity.h"
+
+struct vm_intensity {
+	int64_t half;   /* samples on each side of the centre */
+	size_t len;     /* 2 * half + 1 */
+	float *window;  /* len */
+	double sum_w;
+	float *scratch; /* len */
+};
+
+/* Modified Bessel function of the first kind, order 0, by its power series
+ * (converges for all x; 60 terms are ample for x <= 25). */
+static double bessel_i0(double x)
+{
+	double sum = 1.0, term = 1.0, q = x * x / 4.0;
+	for (int k = 1; k < 200; k++) {
+		term *= q / ((double)k * k);
+		sum += term;
+		if (term < sum * 1e-17)
+			break;
+	}
+	return sum;
+}
+
+struct vm_intensity *vm_intensity_new(double sample_rate_hz, double f0_min_hz)
+{
+	struct vm_intensity *in = calloc(1, sizeof *in);
+	if (!in)
+		return NULL;
+	double half_s = 0.5 * 6.4 / f0_min_hz;
+	in->half = (int64_t)floor(half_s * sample_rate_hz);
+	in->len = (size_t)(2 * in->half + 1);
+	in->window = malloc(in->len * sizeof *in->window);
+	in->scratch = malloc(in->len * sizeof *in->scratch);
+	if (!in->window || !in->scratch) {
+		vm_intensity_free(in);
+		return NULL;
+	}
+	const double beta = 2.0 * M_PI * M_PI + 0.5;
+	double norm = bessel_i0(beta);
+	in->sum_w = 0.0;
+	for (int64_t i = -in->half; i <= in->half; i++) {
+		double x = (double)i / sample_rate_hz / half_s;
+		double root = 1.0 - x * x;
+		double w = root <= 0.0 ? 0.0 : bessel_i0(beta * sqrt(root)) / norm;
+		in->window[i + in->half] = (float)w;
+		in->sum_w += (float)w;
+	}
+	return in;
+}
+
+void vm_intensity_free(struct vm_intensity *in)
+{
+	if (!in)
+		return;
+	free(in->window);
+	free(in->scratch);
+	free(in);
+}
+
+int64_t vm_intensity_half_window(const struct vm_intensity *in)
+{
+	return in->half;
+}
+
+float vm_intensity_frame(struct vm_intensity *in, const struct vm_history *h, int64_t centre)
+{
+	float *x = in->scratch;
+	vm_history_read(h, centre - in->half, x, in->len);
+
+	double mean = 0.0;
+	for (size_t i = 0; i < in->len; i++)
+		mean += x[i];
+	mean /= (double)in->len;
+
+	double sum = 0.0;
+	for (size_t i = 0; i < in->len; i++) {
+		double d = x[i] - mean;
+		sum += d * d * in->window[i];
+	}
+	double intensity = sum / in->sum_w / 4.0e-10;
+	return intensity < 1e-30 ? -300.0f : (float)(10.0 * log10(intensity));
+}

@@ -1,0 +1,38 @@
+/* visemed — real-time speech animation: one program, several subcommands. */
+#include <stdio.h>
+#include <string.h>
+
+#include "cli.h"
+
+static const struct command {
+	const char *name;
+	int (*run)(int argc, char **argv);
+	const char *summary;
+} commands[] = {
+	{"analyse", vm_cmd_analyse, "pitch and intensity track of a WAV file, as CSV"},
+};
+
+static void usage(FILE *to)
+{
+	fputs("usage: visemed COMMAND [OPTIONS] ...\n\ncommands:\n", to);
+	for (size_t i = 0; i < sizeof commands / sizeof *commands; i++)
+		fprintf(to, "  %-9s %s\n", commands[i].name, commands[i].summary);
+	fputs("\n'visemed COMMAND --help' describes each.\n", to);
+}
+
+int main(int argc, char **argv)
+{
+	if (argc < 2) {
+		usage(stderr);
+		return 2;
+	}
+	if (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h") || !strcmp(argv[1], "help")) {
+		usage(stdout);
+		return 0;
+	}
+	for (size_t i = 0; i < sizeof commands / sizeof *commands; i++)
+		if (!strcmp(argv[1], commands[i].name))
+			return commands[i].run(argc - 1, argv + 1);
+	fprintf(stderr, "visemed: unknown command '%s' (see visemed --help)\n", argv[1]);
+	return 2;
+}

@@ -1,0 +1,578 @@
+/* visemed — pitch by autocorrelation, after
+ *
+ *   P. Boersma (1993), "Accurate short-term analysis of the fundamental
+ *   frequency and the harmonics-to-noise ratio of a sampled sound",
+ *   Proceedings of the Institute of Phonetic Sciences 17, 97-110,
+ *
+ * the method of Praat's "Sound: To Pitch (ac)", with Praat's default
+ * constants.  Per frame: subtract the local mean, apply a Hann window of three
+ * periods of the pitch floor, take the autocorrelation through the power
+ * spectrum and divide it by the window's own autocorrelation (Boersma's
+ * eq. 9), list the local maxima as candidates, and choose a path through the
+ * candidates by Viterbi search with octave-jump and voicing-transition costs.
+ *
+ * Two departures from Praat, both for live use:
+ * - the input is first decimated to 8-16 kHz (a windowed-sinc low-pass);
+ *   a pitch up to 600 Hz needs nothing above 4 kHz, and the autocorrelation
+ *   costs a quarter of what it would at 48 kHz;
+ * - Praat runs its path finder over the whole file; here a frame is decided
+ *   `lag` frames after it was analysed, by tracing back from the best path
+ *   ending at the newest frame (a fixed-lag Viterbi decoder).  The "global
+ *   peak" for the silence threshold is the largest peak of the recent
+ *   peak_window_s rather than of the whole file.
+ * Candidate frequencies come from parabolic interpolation; the frequency of
+ * the chosen candidate is then refined by maximising a windowed-sinc
+ * interpolation of the autocorrelation (Praat refines every candidate).
+ */
+#include <fftw3.h>
+#include <math.h>
+#include <stdlib.h>
+
+#include "pitch.h"
+
+#define SINC_HALF 8        /* taps on each side for the refinement */
+#define FEED_BLOCK 256     /* decimated samples produced per copy */
+
+struct slot {
+	int n;         /* candidates; [0] is the unvoiced one */
+	float *freq;   /* Hz; 0 for [0] */
+	float *strength;
+	double *logf;  /* log2 of freq, for the jump cost */
+	double *local; /* local score (Boersma's delta) */
+	double *cum;   /* best path score ending here */
+	int *psi;      /* back pointer into the previous frame */
+	float *r;      /* normalised autocorrelation, lags 0..ixmax */
+};
+
+struct vm_pitch {
+	/* settings */
+	double fs_d, f0_min, f0_max;
+	double silence, voicing, octave, jump, vuv;
+	int D, lag, maxc;
+	int64_t peak_frames;
+
+	/* decimation */
+	int K;          /* FIR half length */
+	float *fir;     /* 2K + 1 taps */
+	float *feed_x;  /* input block for the FIR */
+	struct vm_history dec;
+
+	/* autocorrelation */
+	int N, half, nfft, period, halfperiod, min_lag, max_lag, ixmax;
+	float *window;  /* N */
+	float *window_r;/* normalised window autocorrelation, 0..ixmax */
+	float *frame;   /* nfft, FFT input */
+	float *ac;      /* nfft, inverse FFT output */
+	fftwf_complex *spec;
+	fftwf_plan fwd, inv;
+	float *x;       /* N, raw window */
+
+	/* sliding maximum of frame peaks (monotonic deque) */
+	float *dq_val;
+	int64_t *dq_idx;
+	int64_t dq_cap, dq_head, dq_tail;
+
+	/* path finder */
+	struct slot *slots;
+	int nslots;
+	int64_t n_frames;  /* frames analysed */
+	int64_t n_decided; /* frames decided */
+	int *trace;        /* lag + 1 */
+};
+
+static double sinc(double x)
+{
+	if (fabs(x) < 1e-12)
+		return 1.0;
+	return sin(M_PI * x) / (M_PI * x);
+}
+
+static void *xcalloc(size_t n, size_t size, int *failed)
+{
+	void *p = calloc(n ? n : 1, size);
+	if (!p)
+		*failed = 1;
+	return p;
+}
+
+struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
+{
+	struct vm_pitch *p = calloc(1, sizeof *p);
+	int failed = 0;
+	if (!p)
+		return NULL;
+
+	p->D = (int)floor(c->sample_rate_hz / 8000.0);
+	if (p->D < 1)
+		p->D = 1;
+	p->fs_d = c->sample_rate_hz / p->D;
+	p->f0_min = c->f0_min_hz;
+	p->f0_max = fmin(c->f0_max_hz, 0.5 * p->fs_d);
+	p->silence = c->silence_threshold;
+	p->voicing = c->voicing_threshold;
+	p->octave = c->octave_cost;
+	/* Praat scales the transition costs to a 10 ms time step. */
+	p->jump = c->octave_jump_cost * 0.01 / c->time_step_s;
+	p->vuv = c->voiced_unvoiced_cost * 0.01 / c->time_step_s;
+	p->lag = c->path_lag_frames;
+	p->maxc = (int)floor(p->f0_max / p->f0_min);
+	if (p->maxc < 15)
+		p->maxc = 15;
+	p->peak_frames = (int64_t)ceil(c->peak_window_s / c->time_step_s);
+	if (p->peak_frames < 1)
+		p->peak_frames = 1;
+
+	/* Decimation filter: Blackman-windowed sinc, cut-off at 90 % of the new
+	 * Nyquist frequency, unity gain at DC. */
+	p->K = p->D == 1 ? 0 : 8 * p->D;
+	p->fir = xcalloc((size_t)(2 * p->K + 1), sizeof *p->fir, &failed);
+	p->feed_x = xcalloc((size_t)(FEED_BLOCK * p->D + 2 * p->K + 1), sizeof(float), &failed);
+	if (failed)
+		goto fail;
+	if (p->D == 1) {
+		p->fir[0] = 1.0f;
+	} else {
+		double fc = 0.45 / p->D, sum = 0.0;
+		for (int k = -p->K; k <= p->K; k++) {
+			double w = 0.42 + 0.5 * cos(M_PI * k / (p->K + 1)) +
+				   0.08 * cos(2.0 * M_PI * k / (p->K + 1));
+			double h = 2.0 * fc * sinc(2.0 * fc * k) * w;
+			p->fir[k + p->K] = (float)h;
+			sum += h;
+		}
+		for (int k = 0; k <= 2 * p->K; k++)
+			p->fir[k] = (float)(p->fir[k] / sum);
+	}
+
+	/* Window geometry as in Praat: an even number of samples spanning
+	 * three periods of the pitch floor. */
+	int nsamp = (int)floor(3.0 / p->f0_min * p->fs_d);
+	p->half = nsamp / 2 - 1;
+	p->N = 2 * p->half;
+	p->period = (int)floor(p->fs_d / p->f0_min);
+	p->halfperiod = p->period / 2 + 1;
+	p->min_lag = (int)floor(p->fs_d / p->f0_max);
+	if (p->min_lag < 2)
+		p->min_lag = 2;
+	p->max_lag = (int)floor(p->N / 3.0) + 2;
+	if (p->max_lag > p->N)
+		p->max_lag = p->N;
+	p->ixmax = p->N / 2;
+	p->nfft = 1;
+	while (p->nfft < p->N * 1.5)
+		p->nfft *= 2;
+
+	size_t dec_cap = vm_pow2_ceil((size_t)(4 * p->N + 4 * FEED_BLOCK));
+	p->dec.buf = xcalloc(dec_cap, sizeof(float), &failed);
+	p->dec.mask = dec_cap - 1;
+	p->window = xcalloc((size_t)p->N, sizeof(float), &failed);
+	p->window_r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
+	p->x = xcalloc((size_t)p->N, sizeof(float), &failed);
+	p->dq_cap = p->peak_frames + 1;
+	p->dq_val = xcalloc((size_t)p->dq_cap, sizeof(float), &failed);
+	p->dq_idx = xcalloc((size_t)p->dq_cap, sizeof(int64_t), &failed);
+	p->nslots = p->lag + 2;
+	p->slots = xcalloc((size_t)p->nslots, sizeof(struct slot), &failed);
+	p->trace = xcalloc((size_t)p->lag + 1, sizeof(int), &failed);
+	if (failed)
+		goto fail;
+	for (int s = 0; s < p->nslots; s++) {
+		struct slot *sl = &p->slots[s];
+		sl->freq = xcalloc((size_t)p->maxc, sizeof(float), &failed);
+		sl->strength = xcalloc((size_t)p->maxc, sizeof(float), &failed);
+		sl->logf = xcalloc((size_t)p->maxc, sizeof(double), &failed);
+		sl->local = xcalloc((size_t)p->maxc, sizeof(double), &failed);
+		sl->cum = xcalloc((size_t)p->maxc, sizeof(double), &failed);
+		sl->psi = xcalloc((size_t)p->maxc, sizeof(int), &failed);
+		sl->r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
+	}
+	p->frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
+	p->ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
+	p->spec = fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
+	if (failed || !p->frame || !p->ac || !p->spec)
+		goto fail;
+	p->fwd = fftwf_plan_dft_r2c_1d(p->nfft, p->frame, p->spec, FFTW_ESTIMATE);
+	p->inv = fftwf_plan_dft_c2r_1d(p->nfft, p->spec, p->ac, FFTW_ESTIMATE);
+	if (!p->fwd || !p->inv)
+		goto fail;
+
+	/* Hann window and its normalised autocorrelation (Boersma eq. 9). */
+	for (int i = 0; i < p->N; i++)
+		p->window[i] = (float)(0.5 - 0.5 * cos((i + 1) * 2.0 * M_PI / (p->N + 1)));
+	for (int i = 0; i < p->nfft; i++)
+		p->frame[i] = i < p->N ? p->window[i] : 0.0f;
+	fftwf_execute(p->fwd);
+	for (int i = 0; i <= p->nfft / 2; i++) {
+		float re = p->spec[i][0], im = p->spec[i][1];
+		p->spec[i][0] = re * re + im * im;
+		p->spec[i][1] = 0.0f;
+	}
+	fftwf_execute(p->inv);
+	for (int i = 0; i <= p->ixmax; i++)
+		p->window_r[i] = p->ac[i] / p->ac[0];
+
+	vm_pitch_reset(p);
+	return p;
+fail:
+	vm_pitch_free(p);
+	return NULL;
+}
+
+void vm_pitch_free(struct vm_pitch *p)
+{
+	if (!p)
+		return;
+	if (p->fwd)
+		fftwf_destroy_plan(p->fwd);
+	if (p->inv)
+		fftwf_destroy_plan(p->inv);
+	fftwf_free(p->frame);
+	fftwf_free(p->ac);
+	fftwf_free(p->spec);
+	if (p->slots) {
+		for (int s = 0; s < p->nslots; s++) {
+			struct slot *sl = &p->slots[s];
+			free(sl->freq);
+			free(sl->strength);
+			free(sl->logf);
+			free(sl->local);
+			free(sl->cum);
+			free(sl->psi);
+			free(sl->r);
+		}
+	}
+	free(p->slots);
+	free(p->trace);
+	free(p->dq_val);
+	free(p->dq_idx);
+	free(p->x);
+	free(p->window);
+	free(p->window_r);
+	free(p->dec.buf);
+	free(p->fir);
+	free(p->feed_x);
+	free(p);
+}
+
+void vm_pitch_reset(struct vm_pitch *p)
+{
+	memset(p->dec.buf, 0, (p->dec.mask + 1) * sizeof(float));
+	p->dec.n = 0;
+	p->dq_head = p->dq_tail = 0;
+	p->n_frames = 0;
+	p->n_decided = 0;
+}
+
+int vm_pitch_decimation(const struct vm_pitch *p)
+{
+	return p->D;
+}
+
+int vm_pitch_lag(const struct vm_pitch *p)
+{
+	return p->lag;
+}
+
+int64_t vm_pitch_reach_before(const struct vm_pitch *p)
+{
+	return (int64_t)(p->half + 1) * p->D + p->K + p->D;
+}
+
+int64_t vm_pitch_reach_after(const struct vm_pitch *p)
+{
+	return (int64_t)(p->half + 1) * p->D + p->K + p->D;
+}
+
+void vm_pitch_feed(struct vm_pitch *p, const struct vm_history *in)
+{
+	/* Decimated sample j is the filtered input around input sample j*D;
+	 * it needs input up to j*D + K. */
+	for (;;) {
+		int64_t j0 = p->dec.n;
+		int64_t avail = (in->n - 1 - p->K) / p->D + 1 - j0; /* outputs computable */
+		if (in->n - 1 - p->K < 0 || avail <= 0)
+			return;
+		if (avail > FEED_BLOCK)
+			avail = FEED_BLOCK;
+		int64_t start = j0 * p->D - p->K;
+		size_t span = (size_t)((avail - 1) * p->D + 2 * p->K + 1);
+		vm_history_read(in, start, p->feed_x, span);
+		float out[FEED_BLOCK];
+		for (int64_t j = 0; j < avail; j++) {
+			const float *x = p->feed_x + j * p->D;
+			float acc = 0.0f;
+			for (int k = 0; k <= 2 * p->K; k++)
+				acc += p->fir[k] * x[2 * p->K - k];
+			out[j] = acc;
+		}
+		vm_history_write(&p->dec, out, (size_t)avail);
+	}
+}
+
+static int64_t dec_centre(const struct vm_pitch *p, int64_t centre)
+{
+	return (centre + p->D / 2) / p->D;
+}
+
+bool vm_pitch_can_analyse(const struct vm_pitch *p, int64_t centre)
+{
+	return dec_centre(p, centre) + p->half <= p->dec.n;
+}
+
+/* Sliding maximum of the per-frame peaks over the last peak_frames frames. */
+static float global_peak(struct vm_pitch *p, int64_t frame, float peak)
+{
+	while (p->dq_tail > p->dq_head && p->dq_val[(p->dq_tail - 1) % p->dq_cap] <= peak)
+		p->dq_tail--;
+	p->dq_val[p->dq_tail % p->dq_cap] = peak;
+	p->dq_idx[p->dq_tail % p->dq_cap] = frame;
+	p->dq_tail++;
+	while (p->dq_idx[p->dq_head % p->dq_cap] <= frame - p->peak_frames)
+		p->dq_head++;
+	return p->dq_val[p->dq_head % p->dq_cap];
+}
+
+/* Lists the candidates of one frame into slot `sl` (Boersma section 4). */
+static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int64_t index)
+{
+	int64_t jc = dec_centre(p, centre);
+	vm_history_read(&p->dec, jc - p->half, p->x, (size_t)p->N);
+
+	/* Local mean over one longest period on each side of the centre. */
+	double mean = 0.0;
+	for (int i = p->half - p->period; i < p->half + p->period; i++)
+		mean += p->x[i];
+	mean /= 2.0 * p->period;
+
+	float raw_peak = 0.0f, local_peak = 0.0f;
+	int lo = p->half - p->halfperiod, hi = p->half + p->halfperiod;
+	if (lo < 0)
+		lo = 0;
+	if (hi > p->N)
+		hi = p->N;
+	for (int i = 0; i < p->N; i++) {
+		float v = (float)(p->x[i] - mean);
+		float a = fabsf(v);
+		if (a > raw_peak)
+			raw_peak = a;
+		p->frame[i] = v * p->window[i];
+	}
+	for (int i = p->N; i < p->nfft; i++)
+		p->frame[i] = 0.0f;
+	for (int i = lo; i < hi; i++) {
+		float a = fabsf(p->frame[i]);
+		if (a > local_peak)
+			local_peak = a;
+	}
+	float gpeak = global_peak(p, index, raw_peak);
+	double intensity = gpeak > 0.0f ? fmin(1.0, local_peak / gpeak) : 0.0;
+
+	sl->n = 1;
+	sl->freq[0] = 0.0f;
+	sl->strength[0] = 0.0f;
+	sl->logf[0] = 0.0;
+	double unvoiced = 2.0 - intensity / (p->silence / (1.0 + p->voicing));
+	sl->local[0] = p->voicing + (unvoiced > 0.0 ? unvoiced : 0.0);
+	if (local_peak == 0.0f) {
+		for (int i = 0; i <= p->ixmax; i++)
+			sl->r[i] = 0.0f;
+		return;
+	}
+
+	fftwf_execute(p->fwd);
+	for (int i = 0; i <= p->nfft / 2; i++) {
+		float re = p->spec[i][0], im = p->spec[i][1];
+		p->spec[i][0] = re * re + im * im;
+		p->spec[i][1] = 0.0f;
+	}
+	fftwf_execute(p->inv);
+	float *r = sl->r;
+	r[0] = 1.0f;
+	for (int i = 1; i <= p->ixmax; i++)
+		r[i] = p->ac[i] / (p->ac[0] * p->window_r[i]);
+
+	int last = p->max_lag < p->ixmax ? p->max_lag : p->ixmax;
+	int first = p->min_lag - 1 > 1 ? p->min_lag - 1 : 1;
+	for (int i = first + 1; i < last; i++) {
+		if (!(r[i] > 0.5 * p->voicing && r[i] > r[i - 1] && r[i] >= r[i + 1]))
+			continue;
+		double dr = 0.5 * (r[i + 1] - r[i - 1]), d2r = 2.0 * r[i] - r[i - 1] - r[i + 1];
+		double shift = d2r > 0.0 ? dr / d2r : 0.0;
+		double f = p->fs_d / (i + shift);
+		if (f > p->f0_max)
+			continue;
+		double s = r[i] + 0.5 * dr * shift;
+		if (s > 1.0)
+			s = 1.0 / s; /* high values from short windows: reflect (Praat) */
+		double score = s - p->octave * log2(p->f0_min / f);
+		int place;
+		if (sl->n < p->maxc) {
+			place = sl->n++;
+		} else {
+			double weakest = 2.0;
+			place = 0;
+			for (int k = 1; k < p->maxc; k++) {
+				double ks = sl->strength[k] - p->octave * log2(p->f0_min / sl->freq[k]);
+				if (ks < weakest) {
+					weakest = ks;
+					place = k;
+				}
+			}
+			if (score <= weakest)
+				place = 0;
+		}
+		if (place) {
+			sl->freq[place] = (float)f;
+			sl->strength[place] = (float)s;
+		}
+	}
+	for (int k = 1; k < sl->n; k++) {
+		sl->logf[k] = log2(sl->freq[k]);
+		sl->local[k] = sl->strength[k] - p->octave * log2(p->f0_max / sl->freq[k]);
+	}
+}
+
+/* Windowed-sinc interpolation of r at fractional lag x. */
+static double r_at(const struct vm_pitch *p, const float *r, double x)
+{
+	int i0 = (int)floor(x);
+	double acc = 0.0;
+	for (int k = i0 - SINC_HALF + 1; k <= i0 + SINC_HALF; k++) {
+		int kk = k < 0 ? -k : k;
+		if (kk > p->ixmax)
+			continue;
+		double d = x - k;
+		double w = 0.5 + 0.5 * cos(M_PI * d / SINC_HALF);
+		acc += r[kk] * sinc(d) * w;
+	}
+	return acc;
+}
+
+/* Golden-section search for the autocorrelation maximum near the candidate;
+ * returns the refined frequency, and its strength in *strength. */
+static double refine(const struct vm_pitch *p, const float *r, double f, float *strength)
+{
+	const double g = 0.5 * (sqrt(5.0) - 1.0);
+	double lag = p->fs_d / f;
+	double a = lag - 1.0, b = lag + 1.0;
+	if (a < 1.0)
+		a = 1.0;
+	double x1 = b - g * (b - a), x2 = a + g * (b - a);
+	double y1 = r_at(p, r, x1), y2 = r_at(p, r, x2);
+	for (int it = 0; it < 24; it++) {
+		if (y1 > y2) {
+			b = x2;
+			x2 = x1;
+			y2 = y1;
+			x1 = b - g * (b - a);
+			y1 = r_at(p, r, x1);
+		} else {
+			a = x1;
+			x1 = x2;
+			y1 = y2;
+			x2 = a + g * (b - a);
+			y2 = r_at(p, r, x2);
+		}
+	}
+	double x = 0.5 * (a + b), y = r_at(p, r, x);
+	if (y > 1.0)
+		y = 1.0 / y;
+	*strength = (float)y;
+	return p->fs_d / x;
+}
+
+static struct slot *slot_of(struct vm_pitch *p, int64_t frame)
+{
+	return &p->slots[frame % p->nslots];
+}
+
+static int best_of(const struct slot *sl)
+{
+	int best = 0;
+	for (int k = 1; k < sl->n; k++)
+		if (sl->cum[k] > sl->cum[best])
+			best = k;
+	return best;
+}
+
+static void emit(struct vm_pitch *p, int64_t frame, int cand, struct vm_pitch_result *out)
+{
+	struct slot *sl = slot_of(p, frame);
+	out->frame = frame;
+	out->f0_hz = 0.0f;
+	out->strength = 0.0f;
+	if (cand > 0) {
+		out->f0_hz = (float)refine(p, sl->r, sl->freq[cand], &out->strength);
+		if (out->f0_hz > p->f0_max || out->f0_hz <= 0.0f)
+			out->f0_hz = sl->freq[cand];
+	}
+	p->n_decided = frame + 1;
+}
+
+int vm_pitch_analyse(struct vm_pitch *p, int64_t centre, struct vm_pitch_result *out)
+{
+	int64_t f = p->n_frames;
+	struct slot *sl = slot_of(p, f);
+	candidates(p, centre, sl, f);
+
+	/* Viterbi step (Boersma section 5). */
+	if (f == 0) {
+		for (int k = 0; k < sl->n; k++) {
+			sl->cum[k] = sl->local[k];
+			sl->psi[k] = 0;
+		}
+	} else {
+		const struct slot *pr = slot_of(p, f - 1);
+		for (int k2 = 0; k2 < sl->n; k2++) {
+			double best = -1e300;
+			int arg = 0;
+			for (int k1 = 0; k1 < pr->n; k1++) {
+				double cost;
+				bool v1 = k1 > 0, v2 = k2 > 0;
+				if (v1 != v2)
+					cost = p->vuv;
+				else if (!v2)
+					cost = 0.0;
+				else
+					cost = p->jump * fabs(pr->logf[k1] - sl->logf[k2]);
+				double v = pr->cum[k1] - cost;
+				if (v > best) {
+					best = v;
+					arg = k1;
+				}
+			}
+			sl->cum[k2] = best + sl->local[k2];
+			sl->psi[k2] = arg;
+		}
+	}
+	/* Keep the scores near zero: only their differences matter. */
+	double top = sl->cum[best_of(sl)];
+	for (int k = 0; k < sl->n; k++)
+		sl->cum[k] -= top;
+	p->n_frames = f + 1;
+
+	if (f < p->lag)
+		return 0;
+	int c = best_of(sl);
+	for (int64_t k = f; k > f - p->lag; k--)
+		c = slot_of(p, k)->psi[c];
+	emit(p, f - p->lag, c, out);
+	return 1;
+}
+
+int vm_pitch_finish(struct vm_pitch *p, struct vm_pitch_result *out)
+{
+	int64_t last = p->n_frames - 1;
+	if (last < p->n_decided)
+		return 0;
+	int count = (int)(last - p->n_decided + 1);
+	int c = best_of(slot_of(p, last));
+	for (int64_t k = last; k >= p->n_decided; k--) {
+		p->trace[k - p->n_decided] = c;
+		c = slot_of(p, k)->psi[c];
+	}
+	int64_t first = p->n_decided;
+	for (int i = 0; i < count; i++)
+		emit(p, first + i, p->trace[i], &out[i]);
+	return count;
+}

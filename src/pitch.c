@@ -332,6 +332,8 @@ static float global_peak(struct vm_pitch *p, int64_t frame, float peak)
 	return p->dq_val[p->dq_head % p->dq_cap];
 }
 
+static double r_at(const struct vm_pitch *p, const float *r, double x);
+
 /* Lists the candidates of one frame into slot `sl` (Boersma section 4). */
 static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int64_t index)
 {
@@ -401,7 +403,10 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 		double f = p->fs_d / (i + shift);
 		if (f > p->f0_max)
 			continue;
-		double s = r[i] + 0.5 * dr * shift;
+		/* Strength by sinc interpolation at the parabolic peak: the
+		 * parabola underestimates sharp peaks unevenly, which would
+		 * decide octave ties (Praat does the same). */
+		double s = r_at(p, r, i + shift);
 		if (s > 1.0)
 			s = 1.0 / s; /* high values from short windows: reflect (Praat) */
 		double score = s - p->octave * log2(p->f0_min / f);

@@ -1,0 +1,572 @@
+/* visemed — analyser speed benchmark (issue 2).
+ *
+ * Measures how many seconds of audio are analysed per second of CPU time
+ * (clock_gettime(CLOCK_PROCESS_CPUTIME_ID), one thread, so one core) by the
+ * visemed analyser and, side by side on the same samples in the same run, by
+ * aubio's "yinfft" pitch detector, at 16 kHz and 48 kHz.
+ *
+ *   bench-analyser [-t SECONDS] [-n TRIALS] [-r RATE,...] [FILE.wav ...]
+ *
+ * Each input is read with libsndfile (mixed down to mono if needed) and
+ * converted to every benchmark rate with a windowed-sinc resampler, outside
+ * the timed code.  Without files a built-in set of two synthetic speech-like
+ * signals (harmonic source with gliding F0 through formant resonances,
+ * fricative noise, pauses) is generated directly at each rate.
+ *
+ * Both analysers are fed the stream in 10 ms pieces, as a live capture would:
+ *   ours:  vm_analyser_reset(), vm_analyser_push_f32() per 10 ms,
+ *          vm_analyser_frame() for every frame that became ready,
+ *          vm_analyser_finish() and the remaining frames;
+ *   aubio: aubio_pitch_do() per 10 ms hop (hop = 160 @ 16 kHz, 480 @ 48 kHz),
+ *          aubio_pitch_get_confidence(); buffer 1024 samples @ 16 kHz
+ *          (64 ms), 2048 @ 48 kHz (42.7 ms), i.e. the next power of two of
+ *          at least 40 ms, the length of our pitch window (3 / 75 Hz);
+ *          unit Hz, default tolerance and silence threshold.
+ * aubio computes only pitch; ours also computes intensity.  Object creation
+ * (vm_analyser_new + vm_analyser_free, new_aubio_pitch + del_aubio_pitch) is
+ * timed on its own and not included in the per-audio figures.
+ *
+ * A measurement repeats its run until at least -t CPU seconds (default 1)
+ * have been spent, after one untimed warm-up run; each one is done -n times
+ * (default 3), alternating ours and aubio, and the median is reported with
+ * the spread (max - min) / median.
+ */
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include <aubio/aubio.h>
+#include <sndfile.h>
+
+#include "visemed/analyser.h"
+
+#define MAX_RATES 8
+#define MAX_TRIALS 15
+
+struct audio {
+	char name[64];
+	double rate;
+	float *x;
+	size_t n;
+};
+
+static volatile double sink; /* keeps the results alive */
+
+static double cpu_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void *xmalloc(size_t n)
+{
+	void *p = malloc(n ? n : 1);
+	if (!p) {
+		fprintf(stderr, "bench-analyser: out of memory\n");
+		exit(1);
+	}
+	return p;
+}
+
+/* ---- deterministic noise ---- */
+
+static uint64_t rng_state = 0x9e3779b97f4a7c15ull;
+
+static double urand(void)
+{
+	rng_state ^= rng_state << 13;
+	rng_state ^= rng_state >> 7;
+	rng_state ^= rng_state << 17;
+	return (double)(rng_state >> 11) * (1.0 / 9007199254740992.0);
+}
+
+static double grand(void)
+{
+	double u = urand(), v = urand();
+	if (u < 1e-300)
+		u = 1e-300;
+	return sqrt(-2.0 * log(u)) * cos(2.0 * M_PI * v);
+}
+
+/* ---- built-in material ---- */
+
+/* Gain of a harmonic at f through three formant resonances. */
+static double formant_gain(double f, const double *fmt)
+{
+	double g = 0.0;
+	for (int i = 0; i < 3; i++) {
+		double bw = 60.0 + 0.06 * fmt[i];
+		double d = (f - fmt[i]) / bw;
+		g += 1.0 / (1.0 + d * d) / (double)(i + 1);
+	}
+	return g + 0.02;
+}
+
+/* A speech-like signal: syllables of a harmonic source (spectral tilt 1/k,
+ * F0 gliding between f0_lo and f0_hi, slow jitter) shaped by changing
+ * formants, separated by fricative noise and pauses, over a -60 dB noise
+ * floor.  Peak around -6 dBFS. */
+static void synth_speech(struct audio *a, const char *name, double rate, double dur,
+			 double f0_lo, double f0_hi, uint64_t seed)
+{
+	static const double vowels[5][3] = {
+		{730, 1090, 2440}, {270, 2290, 3010}, {300, 870, 2240},
+		{530, 1840, 2480}, {570, 840, 2410},
+	};
+	rng_state = seed;
+	snprintf(a->name, sizeof a->name, "%s", name);
+	a->rate = rate;
+	a->n = (size_t)(dur * rate);
+	a->x = xmalloc(a->n * sizeof *a->x);
+	double phase = 0.0, t_seg = 0.0, seg_len = 0.0, f0a = f0_lo, f0b = f0_hi;
+	int kind = 2, vowel = 0; /* 0 voiced, 1 fricative, 2 pause */
+	double lp = 0.0;
+	for (size_t i = 0; i < a->n; i++) {
+		double t = (double)i / rate;
+		if (t >= t_seg + seg_len) {
+			t_seg = t;
+			double u = urand();
+			kind = kind == 0 ? (u < 0.5 ? 1 : 2) : 0;
+			seg_len = kind == 0 ? 0.15 + 0.2 * urand() : kind == 1 ? 0.05 + 0.08 * urand()
+									     : 0.04 + 0.15 * urand();
+			vowel = (int)(urand() * 5.0) % 5;
+			f0a = f0_lo + (f0_hi - f0_lo) * urand();
+			f0b = f0_lo + (f0_hi - f0_lo) * urand();
+		}
+		double s = (t - t_seg) / seg_len;
+		double env = sin(M_PI * s);
+		double y = 0.0;
+		if (kind == 0) {
+			double f0 = f0a + (f0b - f0a) * s;
+			f0 *= 1.0 + 0.005 * sin(2.0 * M_PI * 5.5 * t);
+			phase += 2.0 * M_PI * f0 / rate;
+			if (phase > 2.0 * M_PI * 1000.0)
+				phase -= 2.0 * M_PI * 1000.0;
+			const double *fmt = vowels[vowel];
+			for (int k = 1; k * f0 < 0.45 * rate && k * f0 < 5000.0; k++)
+				y += formant_gain(k * f0, fmt) / k * sin(k * phase);
+			y *= 0.35 * env;
+		} else if (kind == 1) {
+			double w = grand();
+			double hp = w - lp; /* crude high-pass: hiss */
+			lp = 0.7 * lp + 0.3 * w;
+			y = 0.05 * env * hp;
+		}
+		y += 0.001 * grand();
+		a->x[i] = (float)y;
+	}
+}
+
+/* ---- input files ---- */
+
+static int read_wav(const char *path, struct audio *a)
+{
+	SF_INFO info = {0};
+	SNDFILE *f = sf_open(path, SFM_READ, &info);
+	if (!f) {
+		fprintf(stderr, "bench-analyser: %s: %s\n", path, sf_strerror(NULL));
+		return -1;
+	}
+	if (info.frames <= 0 || info.channels < 1) {
+		fprintf(stderr, "bench-analyser: %s: empty\n", path);
+		sf_close(f);
+		return -1;
+	}
+	size_t n = (size_t)info.frames, ch = (size_t)info.channels;
+	float *inter = xmalloc(n * ch * sizeof *inter);
+	sf_count_t got = sf_readf_float(f, inter, info.frames);
+	sf_close(f);
+	if (got <= 0) {
+		fprintf(stderr, "bench-analyser: %s: read failed\n", path);
+		free(inter);
+		return -1;
+	}
+	n = (size_t)got;
+	a->x = xmalloc(n * sizeof *a->x);
+	for (size_t i = 0; i < n; i++) {
+		double s = 0.0;
+		for (size_t c = 0; c < ch; c++)
+			s += inter[i * ch + c];
+		a->x[i] = (float)(s / (double)ch);
+	}
+	free(inter);
+	a->n = n;
+	a->rate = info.samplerate;
+	const char *base = strrchr(path, '/');
+	snprintf(a->name, sizeof a->name, "%s", base ? base + 1 : path);
+	return 0;
+}
+
+static double bessel_i0(double x)
+{
+	double sum = 1.0, term = 1.0, q = x * x / 4.0;
+	for (int k = 1; k < 300; k++) {
+		term *= q / ((double)k * k);
+		sum += term;
+		if (term < sum * 1e-17)
+			break;
+	}
+	return sum;
+}
+
+/* Windowed-sinc (Kaiser, beta 9, 32 zero crossings each side) conversion of
+ * in to rate `to`.  Not timed; quality well beyond what pitch needs. */
+static void resample(const struct audio *in, double to, struct audio *out)
+{
+	*out = (struct audio){0};
+	snprintf(out->name, sizeof out->name, "%s", in->name);
+	out->rate = to;
+	if (to == in->rate) {
+		out->n = in->n;
+		out->x = xmalloc(in->n * sizeof *out->x);
+		memcpy(out->x, in->x, in->n * sizeof *out->x);
+		return;
+	}
+	double ratio = to / in->rate;
+	double fc = (ratio < 1.0 ? ratio : 1.0) * 0.97; /* of the input Nyquist */
+	const int zc = 32;
+	double half = zc / fc; /* input samples on each side */
+	const double beta = 9.0, i0b = bessel_i0(beta);
+	out->n = (size_t)floor((double)in->n * ratio);
+	out->x = xmalloc(out->n * sizeof *out->x);
+	for (size_t j = 0; j < out->n; j++) {
+		double t = (double)j / ratio;
+		long k0 = (long)ceil(t - half), k1 = (long)floor(t + half);
+		double acc = 0.0;
+		for (long k = k0; k <= k1; k++) {
+			if (k < 0 || (size_t)k >= in->n)
+				continue;
+			double d = t - (double)k, u = d / half;
+			double w = bessel_i0(beta * sqrt(fmax(0.0, 1.0 - u * u))) / i0b;
+			double arg = M_PI * fc * d;
+			double h = fabs(arg) < 1e-12 ? fc : fc * sin(arg) / arg;
+			acc += in->x[k] * h * w;
+		}
+		out->x[j] = (float)acc;
+	}
+}
+
+/* ---- the two analysers ---- */
+
+struct ours_run {
+	struct vm_analyser *a;
+	size_t hop;
+	size_t frames, voiced;
+};
+
+static void ours_once(struct ours_run *r, const struct audio *au)
+{
+	struct vm_analyser *a = r->a;
+	struct vm_track_frame t;
+	size_t done = 0, voiced = 0;
+	double acc = 0.0;
+	vm_analyser_reset(a);
+	for (size_t i = 0; i < au->n; i += r->hop) {
+		size_t k = au->n - i < r->hop ? au->n - i : r->hop;
+		vm_analyser_push_f32(a, au->x + i, k);
+		for (; done < vm_analyser_frames_ready(a); done++) {
+			vm_analyser_frame(a, done, &t);
+			acc += t.f0_hz + t.intensity_db;
+			voiced += t.voiced;
+		}
+	}
+	vm_analyser_finish(a);
+	for (; done < vm_analyser_frames_ready(a); done++) {
+		vm_analyser_frame(a, done, &t);
+		acc += t.f0_hz + t.intensity_db;
+		voiced += t.voiced;
+	}
+	r->frames = done;
+	r->voiced = voiced;
+	sink += acc;
+}
+
+struct aubio_run {
+	aubio_pitch_t *p;
+	fvec_t *in, *out;
+	size_t hop, buf;
+	size_t frames, voiced;
+};
+
+static void aubio_once(struct aubio_run *r, const struct audio *au)
+{
+	double acc = 0.0;
+	size_t frames = 0, voiced = 0;
+	smpl_t *d = fvec_get_data(r->in);
+	for (size_t i = 0; i < au->n; i += r->hop) {
+		size_t k = au->n - i < r->hop ? au->n - i : r->hop;
+		memcpy(d, au->x + i, k * sizeof *d);
+		if (k < r->hop)
+			memset(d + k, 0, (r->hop - k) * sizeof *d);
+		aubio_pitch_do(r->p, r->in, r->out);
+		float f = fvec_get_sample(r->out, 0);
+		float conf = aubio_pitch_get_confidence(r->p);
+		acc += f + conf;
+		voiced += f > 0.0f;
+		frames++;
+	}
+	r->frames = frames;
+	r->voiced = voiced;
+	sink += acc;
+}
+
+static size_t aubio_buf_for(double rate)
+{
+	/* Next power of two of at least 40 ms: 1024 @ 16 kHz, 2048 @ 48 kHz. */
+	size_t b = 256;
+	while ((double)b < 0.04 * rate)
+		b *= 2;
+	return b;
+}
+
+/* ---- timing ---- */
+
+enum which { OURS, AUBIO };
+
+struct ctx {
+	struct ours_run ours;
+	struct aubio_run aub;
+	const struct audio *au;
+};
+
+static void run_once(struct ctx *c, enum which w)
+{
+	if (w == OURS)
+		ours_once(&c->ours, c->au);
+	else
+		aubio_once(&c->aub, c->au);
+}
+
+/* Audio seconds per CPU second, over at least min_cpu CPU seconds. */
+static double measure(struct ctx *c, enum which w, double min_cpu)
+{
+	double dur = (double)c->au->n / c->au->rate;
+	long reps = 0;
+	double t0 = cpu_now(), t;
+	do {
+		run_once(c, w);
+		reps++;
+		t = cpu_now() - t0;
+	} while (t < min_cpu);
+	return dur * (double)reps / t;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+struct stat {
+	double median, spread;
+};
+
+static struct stat summarise(double *v, int n)
+{
+	double s[MAX_TRIALS];
+	memcpy(s, v, (size_t)n * sizeof *s);
+	qsort(s, (size_t)n, sizeof *s, cmp_double);
+	struct stat st;
+	st.median = n % 2 ? s[n / 2] : 0.5 * (s[n / 2 - 1] + s[n / 2]);
+	st.spread = (s[n - 1] - s[0]) / st.median;
+	return st;
+}
+
+/* Mean CPU microseconds for creating and freeing one analyser. */
+static double creation_us(double rate, enum which w, double min_cpu)
+{
+	struct vm_analyser_config cfg;
+	vm_analyser_config_init(&cfg, rate);
+	size_t hop = (size_t)lround(0.01 * rate), buf = aubio_buf_for(rate);
+	long reps = 0;
+	double t0 = cpu_now(), t;
+	do {
+		if (w == OURS) {
+			struct vm_analyser *a;
+			if (vm_analyser_new(&cfg, &a) < 0) {
+				fprintf(stderr, "bench-analyser: vm_analyser_new failed\n");
+				exit(1);
+			}
+			vm_analyser_free(a);
+		} else {
+			aubio_pitch_t *p = new_aubio_pitch("yinfft", (uint_t)buf, (uint_t)hop,
+							   (uint_t)rate);
+			if (!p) {
+				fprintf(stderr, "bench-analyser: new_aubio_pitch failed\n");
+				exit(1);
+			}
+			del_aubio_pitch(p);
+		}
+		reps++;
+		t = cpu_now() - t0;
+	} while (t < min_cpu);
+	return 1e6 * t / (double)reps;
+}
+
+static int parse_rates(const char *s, double *rates)
+{
+	int n = 0;
+	char *copy = strdup(s), *save = NULL;
+	for (char *tok = strtok_r(copy, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+		char *end;
+		double r = strtod(tok, &end);
+		if (*end || r < 8000.0 || r > 48000.0 || n == MAX_RATES) {
+			free(copy);
+			return -1;
+		}
+		rates[n++] = r;
+	}
+	free(copy);
+	return n;
+}
+
+static const char usage[] =
+	"usage: bench-analyser [-t SECONDS] [-n TRIALS] [-r RATE,...] [FILE.wav ...]\n"
+	"  -t SECONDS   minimum CPU time per measurement (default 1)\n"
+	"  -n TRIALS    measurements per analyser, file and rate; median reported\n"
+	"               (default 3, at most 15)\n"
+	"  -r RATES     comma-separated sample rates (default 16000,48000)\n"
+	"Without files, two built-in synthetic speech-like signals are used.\n";
+
+int main(int argc, char **argv)
+{
+	double min_cpu = 1.0, rates[MAX_RATES] = {16000.0, 48000.0};
+	int n_rates = 2, trials = 3, c;
+	while ((c = getopt(argc, argv, "t:n:r:h")) != -1) {
+		switch (c) {
+		case 't':
+			min_cpu = atof(optarg);
+			break;
+		case 'n':
+			trials = atoi(optarg);
+			break;
+		case 'r':
+			n_rates = parse_rates(optarg, rates);
+			break;
+		case 'h':
+			fputs(usage, stdout);
+			return 0;
+		default:
+			fputs(usage, stderr);
+			return 2;
+		}
+	}
+	if (!(min_cpu > 0.0) || trials < 1 || trials > MAX_TRIALS || n_rates < 1) {
+		fputs(usage, stderr);
+		return 2;
+	}
+
+	int n_src = argc - optind;
+	int builtin = n_src == 0;
+	if (builtin)
+		n_src = 2;
+	struct audio *src = calloc((size_t)n_src, sizeof *src);
+	if (!src)
+		return 1;
+	if (!builtin) {
+		for (int i = 0; i < n_src; i++)
+			if (read_wav(argv[optind + i], &src[i]) < 0)
+				return 1;
+	}
+
+	printf("visemed analyser vs aubio yinfft: seconds of audio per CPU second "
+	       "(CLOCK_PROCESS_CPUTIME_ID, 1 thread)\n");
+	printf("min %.2f CPU s per measurement, median of %d, 10 ms pushes; "
+	       "aubio buffer %zu @ 16 kHz, %zu @ 48 kHz, hop 10 ms\n",
+	       min_cpu, trials, aubio_buf_for(16000.0), aubio_buf_for(48000.0));
+	printf("%s\n\n", builtin ? "input: built-in synthetic speech-like signals"
+				 : "input: files, resampled in advance to each rate");
+
+	printf("%-6s %-28s %7s %11s %6s %11s %6s %7s %7s %7s\n", "rate", "file", "dur_s",
+	       "ours_xRT", "+-%", "aubio_xRT", "+-%", "ratio", "ours_v%", "aub_v%");
+	for (int ri = 0; ri < n_rates; ri++) {
+		double rate = rates[ri];
+		struct vm_analyser_config cfg;
+		vm_analyser_config_init(&cfg, rate);
+		struct ctx cx = {0};
+		cx.ours.hop = (size_t)lround(0.01 * rate);
+		if (vm_analyser_new(&cfg, &cx.ours.a) < 0) {
+			fprintf(stderr, "bench-analyser: vm_analyser_new failed at %g Hz\n", rate);
+			return 1;
+		}
+		cx.aub.hop = cx.ours.hop;
+		cx.aub.buf = aubio_buf_for(rate);
+		cx.aub.p = new_aubio_pitch("yinfft", (uint_t)cx.aub.buf, (uint_t)cx.aub.hop,
+					   (uint_t)rate);
+		cx.aub.in = new_fvec((uint_t)cx.aub.hop);
+		cx.aub.out = new_fvec(1);
+		if (!cx.aub.p || !cx.aub.in || !cx.aub.out) {
+			fprintf(stderr, "bench-analyser: aubio setup failed at %g Hz\n", rate);
+			return 1;
+		}
+		aubio_pitch_set_unit(cx.aub.p, "Hz");
+
+		double tot_dur = 0.0, tot_ours = 0.0, tot_aub = 0.0; /* CPU s per run */
+		for (int si = 0; si < n_src; si++) {
+			struct audio au;
+			if (builtin) {
+				if (si == 0)
+					synth_speech(&au, "synth-low (F0 85-160)", rate, 6.0, 85.0,
+						     160.0, 0x1234567ull);
+				else
+					synth_speech(&au, "synth-high (F0 170-330)", rate, 6.0,
+						     170.0, 330.0, 0x7654321ull);
+			} else {
+				resample(&src[si], rate, &au);
+			}
+			cx.au = &au;
+			double dur = (double)au.n / rate;
+			run_once(&cx, OURS); /* warm-up */
+			run_once(&cx, AUBIO);
+			double vo[MAX_TRIALS], va[MAX_TRIALS];
+			for (int k = 0; k < trials; k++) {
+				vo[k] = measure(&cx, OURS, min_cpu);
+				va[k] = measure(&cx, AUBIO, min_cpu);
+			}
+			struct stat so = summarise(vo, trials), sa = summarise(va, trials);
+			printf("%-6.0f %-28.28s %7.2f %11.0f %6.1f %11.0f %6.1f %7.2f %7.1f %7.1f\n",
+			       rate, au.name, dur, so.median, 100.0 * so.spread, sa.median,
+			       100.0 * sa.spread, so.median / sa.median,
+			       100.0 * (double)cx.ours.voiced / (double)cx.ours.frames,
+			       100.0 * (double)cx.aub.voiced / (double)cx.aub.frames);
+			fflush(stdout);
+			tot_dur += dur;
+			tot_ours += dur / so.median;
+			tot_aub += dur / sa.median;
+			free(au.x);
+		}
+		if (n_src > 1)
+			printf("%-6.0f %-28s %7.2f %11.0f %6s %11.0f %6s %7.2f\n", rate,
+			       "ALL (total audio / total CPU)", tot_dur, tot_dur / tot_ours, "",
+			       tot_dur / tot_aub, "", tot_aub / tot_ours);
+		printf("\n");
+		vm_analyser_free(cx.ours.a);
+		del_aubio_pitch(cx.aub.p);
+		del_fvec(cx.aub.in);
+		del_fvec(cx.aub.out);
+	}
+
+	printf("creation + free of one analyser, CPU microseconds (mean over >= %.2f s)\n",
+	       min_cpu);
+	printf("%-6s %14s %14s %7s\n", "rate", "ours new+free", "aubio new+del", "ratio");
+	for (int ri = 0; ri < n_rates; ri++) {
+		double o = creation_us(rates[ri], OURS, min_cpu);
+		double a = creation_us(rates[ri], AUBIO, min_cpu);
+		printf("%-6.0f %14.1f %14.1f %7.2f\n", rates[ri], o, a, o / a);
+	}
+	printf("\nxRT = seconds of audio per CPU second; ratio = ours_xRT / aubio_xRT;\n"
+	       "+-%% = (max - min) / median over the trials; ours_v%% = frames voiced;\n"
+	       "aub_v%% = aubio frames with pitch > 0 (for information; aubio 0.4.9\n"
+	       "yinfft reports confidence 0).\n");
+	for (int i = 0; i < (builtin ? 0 : n_src); i++)
+		free(src[i].x);
+	free(src);
+	aubio_cleanup();
+	return sink == 12345.678 ? 3 : 0;
+}

@@ -15,6 +15,8 @@ fftw_dep = dependency('fftw3f')
 cjson_dep = dependency('libcjson')
 sndfile_dep = dependency('sndfile')
 threads_dep = dependency('threads')
+espeak_dep = dependency('espeak-ng', required: get_option('espeak'))
+python = find_program('/usr/bin/python3', 'python3')
 
 inc = include_directories('include', 'src')
 

@@ -160,6 +160,11 @@ void vm_analyser_reset(struct vm_analyser *a)
 	a->ready = 0;
 }
 
+double vm_analyser_time_step_s(const struct vm_analyser *a)
+{
+	return a->cfg.time_step_s;
+}
+
 double vm_analyser_frame_time_s(const struct vm_analyser *a, size_t n)
 {
 	return ((double)n + 0.5) * a->cfg.time_step_s;

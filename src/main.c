@@ -10,6 +10,10 @@ static const struct command {
 	const char *summary;
 } commands[] = {
 	{"analyse", vm_cmd_analyse, "pitch and intensity track of a WAV file, as CSV"},
+	{"render", vm_cmd_render, "viseme weights for a WAV and its phonemes, offline"},
+#ifdef VM_HAVE_ESPEAK
+	{"say", vm_cmd_say, "speak text with espeak-ng and render its visemes (the demo)"},
+#endif
 };
 
 static void usage(FILE *to)

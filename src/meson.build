@@ -1,25 +1,45 @@
 # The core: every stage of the pipeline, no transport and no audio device.
 # The program and the tests link this same static library.
-core_sources = files(
-  'analyser.c',
-  'intensity.c',
-  'pitch.c',
-)
-core_deps = [m_dep, fftw_dep]
+default_model_c = custom_target('default-model',
+  input: files('../config/model.json'),
+  output: 'default_model.c',
+  command: [python, files('../scripts/embed.py'), 'vm_default_model_json', '@INPUT@', '@OUTPUT@'])
 
-libcore = static_library('visemed-core', core_sources,
+core_sources = files(
+  'analyser.c',   # audio -> pitch/intensity track (facade)
+  'pitch.c',      #   Boersma autocorrelation + fixed-lag path finder
+  'intensity.c',  #   Praat-style intensity
+  'phoneme.c',    # symbols in five alphabets -> phone inventory
+  'viseme.c',     # phone -> viseme under a model
+  'config.c',     # the model (and daemon settings) from JSON
+  'weights.c',    # expressive weights, Eq. 1-2
+  'coart.c',      # co-articulation envelopes and frame combination
+  'scheduler.c',  # incremental scheduler with lookahead
+  'output.c',     # frames as protocol JSON / CSV
+)
+core_deps = [m_dep, fftw_dep, cjson_dep]
+
+libcore = static_library('visemed-core', core_sources, default_model_c,
   include_directories: inc,
   dependencies: core_deps)
 core_dep = declare_dependency(link_with: libcore, include_directories: inc,
   dependencies: core_deps)
 
-# Command-line front ends (file I/O), shared by the program and the tests.
-libcli = static_library('visemed-cli', files('cli.c', 'wavio.c'),
+# Command-line front ends (files, TTS), shared by the program and the tests.
+cli_sources = files('cli.c', 'wavio.c', 'source.c', 'render.c')
+cli_deps = [core_dep, sndfile_dep, cjson_dep]
+program_sources = files('main.c', 'cmd_analyse.c', 'cmd_render.c')
+if espeak_dep.found()
+  cli_sources += files('tts.c')
+  cli_deps += espeak_dep
+  program_sources += files('cmd_say.c')
+endif
+libcli = static_library('visemed-cli', cli_sources,
   include_directories: inc,
-  dependencies: [core_dep, sndfile_dep])
-cli_dep = declare_dependency(link_with: libcli, dependencies: [core_dep, sndfile_dep])
+  dependencies: cli_deps)
+cli_dep = declare_dependency(link_with: libcli, dependencies: cli_deps)
 
-visemed = executable('visemed',
-  files('main.c', 'cmd_analyse.c'),
+visemed = executable('visemed', program_sources,
   dependencies: [cli_dep],
+  c_args: espeak_dep.found() ? ['-DVM_HAVE_ESPEAK=1'] : [],
   install: true)

@@ -12,7 +12,6 @@ test('analyser',
 
 # Integration tests in Python: Debian's interpreter, where python3-websockets
 # lives, whatever python3 comes first on PATH.
-python = find_program('/usr/bin/python3', 'python3')
 cli_env = ['VISEMED=' + visemed.full_path(), 'PYTHONDONTWRITEBYTECODE=1']
 
 test('cli-analyse', python, args: [files('test_cli_analyse.py')],

@@ -145,6 +145,9 @@ double vm_analyser_final_until_s(const struct vm_analyser *a);
  * is final: half the longest window plus the path-finder lag.  [RT] */
 double vm_analyser_latency_s(const struct vm_analyser *a);
 
+/* The hop between frames (config time_step_s). */
+double vm_analyser_time_step_s(const struct vm_analyser *a);
+
 /* Media time of frame n's centre. */
 double vm_analyser_frame_time_s(const struct vm_analyser *a, size_t n);
 

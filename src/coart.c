@@ -38,7 +38,7 @@ bool vm_coart_deleted(const struct vm_emotion *e, vm_phone p, double dur_s)
 
 void vm_coart_timing(const struct vm_emotion *e, double start_s, double end_s,
 		     enum vm_coart_kind prev, enum vm_coart_kind self, enum vm_coart_kind next,
-		     double rate, double max_lead_s, double max_ramp_s, struct vm_instance *out)
+		     double rate, double max_lead_s, double max_fall_ramp_s, struct vm_instance *out)
 {
 	double lead = vm_coart_influence(e, prev, self) * e->onset_s * rate;
 	double tail = vm_coart_influence(e, self, next) * e->offset_s * rate;
@@ -48,15 +48,14 @@ void vm_coart_timing(const struct vm_emotion *e, double start_s, double end_s,
 		lead = 0.0;
 	if (tail < 0.0)
 		tail = 0.0;
-	double ramp = e->ramp_s < max_ramp_s ? e->ramp_s : max_ramp_s;
 	double half = 0.5 * (end_s - start_s);
-	if (ramp > half)
-		ramp = half;
+	double rise = e->ramp_s < half ? e->ramp_s : half;
+	double fall = rise < max_fall_ramp_s ? rise : max_fall_ramp_s;
 	out->start_s = start_s;
 	out->end_s = end_s;
 	out->rise_from_s = start_s - lead;
-	out->rise_to_s = start_s + ramp;
-	out->fall_from_s = end_s - ramp;
+	out->rise_to_s = start_s + rise;
+	out->fall_from_s = end_s - fall;
 	out->fall_to_s = end_s + tail;
 }
 

@@ -78,15 +78,15 @@ static int check_item(const struct vm_render_opts *o, const char *path,
 }
 
 /* First pass over the phonemes: every error before any output. */
-static int validate(const struct vm_render_opts *o, const char *path, struct vm_source *src,
-		    double duration)
+static int validate_pass(const struct vm_render_opts *o, const char *path,
+			 struct vm_source *src, double duration, bool warn)
 {
 	struct vm_source_item it;
 	char why[256];
 	double prev_end = 0.0;
 	int n = 0, r;
 	while ((r = vm_source_next(src, &it, why, sizeof why)) == 1) {
-		int c = check_item(o, path, &it, prev_end, duration, true);
+		int c = check_item(o, path, &it, prev_end, duration, warn);
 		if (c < 0)
 			return -1;
 		prev_end = it.end_s;
@@ -101,6 +101,15 @@ static int validate(const struct vm_render_opts *o, const char *path, struct vm_
 		return -1;
 	}
 	return vm_source_rewind(src);
+}
+
+/* Errors first (so that a failing file prints one line), then warnings. */
+static int validate(const struct vm_render_opts *o, const char *path, struct vm_source *src,
+		    double duration)
+{
+	if (validate_pass(o, path, src, duration, false) < 0)
+		return -1;
+	return validate_pass(o, path, src, duration, true);
 }
 
 /* The paper's reference: min, mean, max of the voiced frames of the whole

@@ -395,8 +395,8 @@ int vm_scheduler_frame(struct vm_scheduler *s, double t, struct vm_frame_out *ou
 			struct vm_instance in;
 			/* the fall starts no earlier than end - ramp, and the next
 			 * event is the one visible then */
-			double ramp = fmin(em->ramp_s, s->lookahead);
-			double fall_from = t1 - fmin(ramp, 0.5 * (t1 - t0));
+			double fall_from =
+				t1 - fmin(fmin(em->ramp_s, 0.5 * (t1 - t0)), s->lookahead);
 			enum vm_coart_kind before = h == 0 ? pk : self;
 			enum vm_coart_kind after =
 				(h + 1 < e->nvis) ? self : next_kind(s, i, fall_from);

@@ -85,6 +85,13 @@ int vm_tts_speak(const char *text, const struct vm_tts_opts *o, struct vm_tts_re
 			return -1;
 		}
 	}
+	const char *p = text;
+	while (*p == ' ' || *p == '\t' || *p == '\n' || *p == '\r')
+		p++;
+	if (!*p) {
+		snprintf(why, why_len, "nothing to say: the text is empty");
+		return -1;
+	}
 	const char *voice = o->voice ? o->voice : "en";
 	if (espeak_SetVoiceByName(voice) != EE_OK) {
 		snprintf(why, why_len, "espeak-ng has no voice '%s' (espeak-ng --voices lists them)",
@@ -110,6 +117,16 @@ int vm_tts_speak(const char *text, const struct vm_tts_opts *o, struct vm_tts_re
 	if (e != EE_OK || c.oom || c.n == 0 || c.n_ph == 0) {
 		snprintf(why, why_len, "%s",
 			 c.oom ? "out of memory" : "espeak-ng produced no speech for this text");
+		free(c.samples);
+		free(c.ph);
+		free(c.ph_sample);
+		return -1;
+	}
+	bool speech = false;
+	for (size_t i = 0; i < c.n_ph && !speech; i++)
+		speech = c.ph[i].symbol[0] != '_';
+	if (!speech) {
+		snprintf(why, why_len, "espeak-ng produced only pauses for this text");
 		free(c.samples);
 		free(c.ph);
 		free(c.ph_sample);

@@ -17,14 +17,15 @@ cli_env = ['VISEMED=' + visemed.full_path(), 'PYTHONDONTWRITEBYTECODE=1']
 test('cli-analyse', python, args: [files('test_cli_analyse.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 120)
 
-if import('fs').exists('test_phoneme.c')
 test('phoneme',
   executable('test-phoneme', 'test_phoneme.c', dependencies: [core_dep, cmocka_dep]),
   protocol: 'tap', env: tap_env)
-endif
 
 test('model',
   executable('test-model', 'test_model.c',
     dependencies: [core_dep, cmocka_dep, threads_dep],
     link_with: alloc_count, link_args: wrap_args),
   protocol: 'tap', env: tap_env, timeout: 120)
+
+test('cli-render', python, args: [files('test_cli_render.py')],
+  env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

@@ -9,8 +9,9 @@
  *   0 ______/‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾\______ 0
  *           |<lead>|start              end|<tail>|
  *
- * rise_to = start + min(ramp, duration / 2) and fall_from = end - the same,
- * so a short phoneme peaks at its midpoint and a long one holds a plateau.
+ * rise_to = start + min(ramp, duration / 2) and fall_from = end - the same
+ * (capped at the lookahead), so a short phoneme peaks at its midpoint and a
+ * long one holds a plateau.
  * Both ramps are smoothstep (3u^2 - 2u^3): no step and no kink, so the
  * frame-to-frame change at 60 Hz stays bounded.  lead = c(prev, this) *
  * onset * rate and tail = c(this, next) * offset * rate (the influence
@@ -55,10 +56,12 @@ bool vm_coart_deleted(const struct vm_emotion *e, vm_phone p, double dur_s);
 
 /* Fills the timing of an instance for the interval [start_s, end_s].  The
  * lead is capped at max_lead_s (the lookahead: a viseme cannot start rising
- * before its phoneme is known) and the ramps at max_ramp_s. */
+ * before its phoneme is known) and the fall's ramp inside the phoneme at
+ * max_fall_ramp_s (so that the neighbour deciding the tail is known when the
+ * fall begins).  The rise needs only the phoneme itself and is not capped. */
 void vm_coart_timing(const struct vm_emotion *e, double start_s, double end_s,
 		     enum vm_coart_kind prev, enum vm_coart_kind self, enum vm_coart_kind next,
-		     double rate, double max_lead_s, double max_ramp_s, struct vm_instance *out);
+		     double rate, double max_lead_s, double max_fall_ramp_s, struct vm_instance *out);
 
 /* The envelope of an instance at media time t, 0..1 (the apex weight not
  * applied). */

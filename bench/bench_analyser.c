@@ -5,7 +5,7 @@
  * visemed analyser and, side by side on the same samples in the same run, by
  * aubio's "yinfft" pitch detector, at 16 kHz and 48 kHz.
  *
- *   bench-analyser [-t SECONDS] [-n TRIALS] [-r RATE,...] [FILE.wav ...]
+ *   bench-analyser [-t SECONDS] [-n TRIALS] [-r RATE,...] [-c MS] [FILE.wav ...]
  *
  * Each input is read with libsndfile (mixed down to mono if needed) and
  * converted to every benchmark rate with a windowed-sinc resampler, outside
@@ -13,7 +13,8 @@
  * signals (harmonic source with gliding F0 through formant resonances,
  * fricative noise, pauses) is generated directly at each rate.
  *
- * Both analysers are fed the stream in 10 ms pieces, as a live capture would:
+ * Both analysers are fed the stream in 10 ms pieces, as a live capture would
+ * (-c changes the piece size for ours):
  *   ours:  vm_analyser_reset(), vm_analyser_push_f32() per 10 ms,
  *          vm_analyser_frame() for every frame that became ready,
  *          vm_analyser_finish() and the remaining frames;
@@ -44,6 +45,14 @@
 #include <sndfile.h>
 
 #include "visemed/analyser.h"
+
+/* Set by bench/meson.build. */
+#ifndef BENCH_BUILD
+#define BENCH_BUILD "unknown build"
+#endif
+#ifndef BENCH_AUBIO_VERSION
+#define BENCH_AUBIO_VERSION "?"
+#endif
 
 #define MAX_RATES 8
 #define MAX_TRIALS 15
@@ -217,6 +226,7 @@ static double bessel_i0(double x)
 
 /* Windowed-sinc (Kaiser, beta 9, 32 zero crossings each side) conversion of
  * in to rate `to`.  Not timed; quality well beyond what pitch needs. */
+#define KAISER_TABLE 4096
 static void resample(const struct audio *in, double to, struct audio *out)
 {
 	*out = (struct audio){0};
@@ -233,6 +243,11 @@ static void resample(const struct audio *in, double to, struct audio *out)
 	const int zc = 32;
 	double half = zc / fc; /* input samples on each side */
 	const double beta = 9.0, i0b = bessel_i0(beta);
+	static double kaiser[KAISER_TABLE + 2];
+	for (int i = 0; i <= KAISER_TABLE + 1; i++) {
+		double u = (double)i / KAISER_TABLE;
+		kaiser[i] = bessel_i0(beta * sqrt(fmax(0.0, 1.0 - u * u))) / i0b;
+	}
 	out->n = (size_t)floor((double)in->n * ratio);
 	out->x = xmalloc(out->n * sizeof *out->x);
 	for (size_t j = 0; j < out->n; j++) {
@@ -242,8 +257,11 @@ static void resample(const struct audio *in, double to, struct audio *out)
 		for (long k = k0; k <= k1; k++) {
 			if (k < 0 || (size_t)k >= in->n)
 				continue;
-			double d = t - (double)k, u = d / half;
-			double w = bessel_i0(beta * sqrt(fmax(0.0, 1.0 - u * u))) / i0b;
+			double d = t - (double)k, u = fabs(d) / half * KAISER_TABLE;
+			int iu = (int)u;
+			if (iu > KAISER_TABLE)
+				continue;
+			double w = kaiser[iu] + (u - iu) * (kaiser[iu + 1] - kaiser[iu]);
 			double arg = M_PI * fc * d;
 			double h = fabs(arg) < 1e-12 ? fc : fc * sin(arg) / arg;
 			acc += in->x[k] * h * w;
@@ -427,18 +445,20 @@ static int parse_rates(const char *s, double *rates)
 }
 
 static const char usage[] =
-	"usage: bench-analyser [-t SECONDS] [-n TRIALS] [-r RATE,...] [FILE.wav ...]\n"
+	"usage: bench-analyser [-t SECONDS] [-n TRIALS] [-r RATE,...] [-c MS] [FILE.wav ...]\n"
 	"  -t SECONDS   minimum CPU time per measurement (default 1)\n"
 	"  -n TRIALS    measurements per analyser, file and rate; median reported\n"
 	"               (default 3, at most 15)\n"
 	"  -r RATES     comma-separated sample rates (default 16000,48000)\n"
+	"  -c MS        size of the pieces pushed into our analyser (default 10;\n"
+	"               aubio always takes 10 ms hops)\n"
 	"Without files, two built-in synthetic speech-like signals are used.\n";
 
 int main(int argc, char **argv)
 {
-	double min_cpu = 1.0, rates[MAX_RATES] = {16000.0, 48000.0};
+	double min_cpu = 1.0, rates[MAX_RATES] = {16000.0, 48000.0}, push_ms = 10.0;
 	int n_rates = 2, trials = 3, c;
-	while ((c = getopt(argc, argv, "t:n:r:h")) != -1) {
+	while ((c = getopt(argc, argv, "t:n:r:c:h")) != -1) {
 		switch (c) {
 		case 't':
 			min_cpu = atof(optarg);
@@ -449,6 +469,9 @@ int main(int argc, char **argv)
 		case 'r':
 			n_rates = parse_rates(optarg, rates);
 			break;
+		case 'c':
+			push_ms = atof(optarg);
+			break;
 		case 'h':
 			fputs(usage, stdout);
 			return 0;
@@ -457,7 +480,7 @@ int main(int argc, char **argv)
 			return 2;
 		}
 	}
-	if (!(min_cpu > 0.0) || trials < 1 || trials > MAX_TRIALS || n_rates < 1) {
+	if (!(min_cpu > 0.0) || !(push_ms >= 0.1 && push_ms <= 10000.0) || trials < 1 || trials > MAX_TRIALS || n_rates < 1) {
 		fputs(usage, stderr);
 		return 2;
 	}
@@ -475,11 +498,12 @@ int main(int argc, char **argv)
 				return 1;
 	}
 
-	printf("visemed analyser vs aubio yinfft: seconds of audio per CPU second "
-	       "(CLOCK_PROCESS_CPUTIME_ID, 1 thread)\n");
-	printf("min %.2f CPU s per measurement, median of %d, 10 ms pushes; "
-	       "aubio buffer %zu @ 16 kHz, %zu @ 48 kHz, hop 10 ms\n",
-	       min_cpu, trials, aubio_buf_for(16000.0), aubio_buf_for(48000.0));
+	printf("visemed analyser vs aubio %s yinfft: seconds of audio per CPU second "
+	       "(CLOCK_PROCESS_CPUTIME_ID, 1 thread; %s)\n",
+	       BENCH_AUBIO_VERSION, BENCH_BUILD);
+	printf("min %.2f CPU s per measurement, median of %d; ours: %g ms pushes; "
+	       "aubio: buffer %zu @ 16 kHz, %zu @ 48 kHz, hop 10 ms\n",
+	       min_cpu, trials, push_ms, aubio_buf_for(16000.0), aubio_buf_for(48000.0));
 	printf("%s\n\n", builtin ? "input: built-in synthetic speech-like signals"
 				 : "input: files, resampled in advance to each rate");
 
@@ -490,12 +514,12 @@ int main(int argc, char **argv)
 		struct vm_analyser_config cfg;
 		vm_analyser_config_init(&cfg, rate);
 		struct ctx cx = {0};
-		cx.ours.hop = (size_t)lround(0.01 * rate);
+		cx.ours.hop = (size_t)lround(0.001 * push_ms * rate);
 		if (vm_analyser_new(&cfg, &cx.ours.a) < 0) {
 			fprintf(stderr, "bench-analyser: vm_analyser_new failed at %g Hz\n", rate);
 			return 1;
 		}
-		cx.aub.hop = cx.ours.hop;
+		cx.aub.hop = (size_t)lround(0.01 * rate);
 		cx.aub.buf = aubio_buf_for(rate);
 		cx.aub.p = new_aubio_pitch("yinfft", (uint_t)cx.aub.buf, (uint_t)cx.aub.hop,
 					   (uint_t)rate);

@@ -4,7 +4,11 @@
 # aubio's yinfft pitch, at 16 and 48 kHz.  Skipped without libaubio.
 aubio_dep = dependency('aubio', required: false)
 if aubio_dep.found()
+  bench_build = 'buildtype @0@, -O@1@, @2@ @3@'.format(get_option('buildtype'),
+    get_option('optimization'), cc.get_id(), cc.version())
   executable('bench-analyser', files('bench_analyser.c'),
+    c_args: ['-DBENCH_BUILD="@0@"'.format(bench_build),
+             '-DBENCH_AUBIO_VERSION="@0@"'.format(aubio_dep.version())],
     dependencies: [core_dep, sndfile_dep, aubio_dep, m_dep],
     install: false,
     build_by_default: true)

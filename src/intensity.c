@@ -81,15 +81,31 @@ float vm_intensity_frame(struct vm_intensity *in, const struct vm_history *h, in
 	float *x = in->scratch;
 	vm_history_read(h, centre - in->half, x, in->len);
 
-	double mean = 0.0;
-	for (size_t i = 0; i < in->len; i++)
-		mean += x[i];
-	mean /= (double)in->len;
-
+	/* Two passes with eight independent float accumulators, so that the
+	 * loops vectorise without -ffast-math. */
+	float m8[8] = {0}, b8[8] = {0};
+	size_t i = 0, n8 = in->len & ~(size_t)7;
+	const float *w = in->window;
+	for (; i < n8; i += 8)
+		for (int j = 0; j < 8; j++)
+			m8[j] += x[i + j];
+	double ms = 0.0;
+	for (int j = 0; j < 8; j++)
+		ms += m8[j];
+	for (; i < in->len; i++)
+		ms += x[i];
+	float mean = (float)(ms / (double)in->len);
+	for (i = 0; i < n8; i += 8)
+		for (int j = 0; j < 8; j++) {
+			float d = x[i + j] - mean;
+			b8[j] += w[i + j] * d * d;
+		}
 	double sum = 0.0;
-	for (size_t i = 0; i < in->len; i++) {
+	for (int j = 0; j < 8; j++)
+		sum += b8[j];
+	for (; i < in->len; i++) {
 		double d = x[i] - mean;
-		sum += d * d * in->window[i];
+		sum += w[i] * d * d;
 	}
 	double intensity = sum / in->sum_w / 4.0e-10;
 	return intensity < 1e-30 ? -300.0f : (float)(10.0 * log10(intensity));

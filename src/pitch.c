@@ -437,18 +437,35 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 	}
 }
 
-/* Windowed-sinc interpolation of r at fractional lag x. */
+/* Windowed-sinc interpolation of r at fractional lag x.  sin(pi (x - k))
+ * alternates in sign with k, and the Hann taper cos(pi d / SINC_HALF) is
+ * advanced by rotation, so one sin and one sincos per call. */
 static double r_at(const struct vm_pitch *p, const float *r, double x)
 {
 	int i0 = (int)floor(x);
+	int k = i0 - SINC_HALF + 1;
+	double d = x - k;
+	double frac = x - i0;
+	if (frac < 1e-9 || frac > 1.0 - 1e-9) {
+		int kk = (int)lround(x);
+		kk = kk < 0 ? -kk : kk;
+		return kk > p->ixmax ? 0.0 : r[kk];
+	}
+	double sx = sin(M_PI * d); /* sign flips each step */
+	double c, sn;
+	sincos(M_PI * d / SINC_HALF, &sn, &c);
+	const double cs = cos(M_PI / SINC_HALF), ss = sin(M_PI / SINC_HALF);
 	double acc = 0.0;
-	for (int k = i0 - SINC_HALF + 1; k <= i0 + SINC_HALF; k++) {
+	for (; k <= i0 + SINC_HALF; k++) {
 		int kk = k < 0 ? -k : k;
-		if (kk > p->ixmax)
-			continue;
-		double d = x - k;
-		double w = 0.5 + 0.5 * cos(M_PI * d / SINC_HALF);
-		acc += r[kk] * sinc(d) * w;
+		if (kk <= p->ixmax)
+			acc += r[kk] * (sx / (M_PI * d)) * (0.5 + 0.5 * c);
+		/* next k: d -= 1 */
+		sx = -sx;
+		d -= 1.0;
+		double c2 = c * cs + sn * ss, s2 = sn * cs - c * ss;
+		c = c2;
+		sn = s2;
 	}
 	return acc;
 }
@@ -464,7 +481,7 @@ static double refine(const struct vm_pitch *p, const float *r, double f, float *
 		a = 1.0;
 	double x1 = b - g * (b - a), x2 = a + g * (b - a);
 	double y1 = r_at(p, r, x1), y2 = r_at(p, r, x2);
-	for (int it = 0; it < 24; it++) {
+	for (int it = 0; it < 12; it++) {
 		if (y1 > y2) {
 			b = x2;
 			x2 = x1;

@@ -7,6 +7,8 @@
 int vm_cmd_analyse(int argc, char **argv);
 int vm_cmd_render(int argc, char **argv);
 int vm_cmd_say(int argc, char **argv);
+int vm_cmd_serve(int argc, char **argv);
+int vm_cmd_devices(int argc, char **argv);
 
 /* Prints "visemed CMD: " and the formatted message as one line to stderr. */
 void vm_cli_error(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));

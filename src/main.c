@@ -14,6 +14,10 @@ static const struct command {
 #ifdef VM_HAVE_ESPEAK
 	{"say", vm_cmd_say, "speak text with espeak-ng and render its visemes (the demo)"},
 #endif
+#ifdef VM_HAVE_DAEMON
+	{"serve", vm_cmd_serve, "the daemon: WebSocket sessions, 60 Hz frames, capture"},
+	{"devices", vm_cmd_devices, "list the audio capture devices"},
+#endif
 };
 
 static void usage(FILE *to)

@@ -39,7 +39,34 @@ libcli = static_library('visemed-cli', cli_sources,
   dependencies: cli_deps)
 cli_dep = declare_dependency(link_with: libcli, dependencies: cli_deps)
 
+program_args = []
+program_deps = [cli_dep]
+if espeak_dep.found()
+  program_args += '-DVM_HAVE_ESPEAK=1'
+endif
+
+# The daemon: the only code that includes libwebsockets.h and portaudio.h.
+if lws_dep.found()
+  daemon_sources = files('session.c', 'protocol.c', 'metrics.c', 'server.c', 'notify.c',
+                         'cmd_serve.c')
+  daemon_args = ['-DVM_HAVE_DAEMON=1']
+  daemon_deps = [core_dep, lws_dep, cjson_dep]
+  if portaudio_dep.found()
+    daemon_sources += files('capture.c')
+    daemon_args += '-DVM_HAVE_PORTAUDIO=1'
+    daemon_deps += portaudio_dep
+  endif
+  if systemd_dep.found()
+    daemon_args += '-DVM_HAVE_SYSTEMD=1'
+    daemon_deps += systemd_dep
+  endif
+  libdaemon = static_library('visemed-daemon', daemon_sources,
+    include_directories: inc, dependencies: daemon_deps, c_args: daemon_args)
+  program_deps += declare_dependency(link_with: libdaemon, dependencies: daemon_deps)
+  program_args += daemon_args
+endif
+
 visemed = executable('visemed', program_sources,
-  dependencies: [cli_dep],
-  c_args: espeak_dep.found() ? ['-DVM_HAVE_ESPEAK=1'] : [],
+  dependencies: program_deps,
+  c_args: program_args,
   install: true)

@@ -1,0 +1,38 @@
+/* visemed — live audio capture from a PortAudio input.
+ *
+ * PortAudio's callback runs on its own thread and only copies samples into a
+ * lock-free SPSC ring (visemed/ring.h); everything else — opening, retrying,
+ * draining — happens on the main thread in vm_capture_poll().  A missing
+ * device, one that fails to open, or one that stops delivering is logged
+ * once, closed, and retried every retry_s; the rest of the daemon never
+ * waits for it.
+ */
+#ifndef VISEMED_CAPTURE_H
+#define VISEMED_CAPTURE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+struct vm_capture;
+
+/* device: a (part of a) device name from vm_capture_list, or "" for the
+ * default input.  Returns NULL on ENOMEM or when PortAudio cannot be
+ * initialised at all (reason in why). */
+struct vm_capture *vm_capture_new(const char *device, double rate_hz, double retry_s, char *why,
+				  size_t why_len);
+void vm_capture_free(struct vm_capture *c);
+
+/* Main thread, every tick: (re)opens the device when due, detects a stream
+ * that died, and moves captured samples to out[0..cap).  Returns how many;
+ * *up tells whether the device is delivering. */
+size_t vm_capture_poll(struct vm_capture *c, int64_t now_ns, float *out, size_t cap, bool *up);
+
+/* Samples dropped because the main thread fell behind. */
+uint64_t vm_capture_overruns(struct vm_capture *c);
+
+/* Prints the input devices, one per line; returns how many, or -1. */
+int vm_capture_list(FILE *out);
+
+#endif

@@ -1,0 +1,76 @@
+/* visemed — metrics in the Prometheus text exposition format (version 0.0.4). */
+#include <stdarg.h>
+#include <stdio.h>
+
+#include "metrics.h"
+
+struct vm_metrics vm_metrics = {.capture_up = -1};
+
+struct out {
+	char *p;
+	size_t cap, n;
+	int bad;
+};
+
+static void put(struct out *o, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void put(struct out *o, const char *fmt, ...)
+{
+	if (o->bad)
+		return;
+	va_list ap;
+	va_start(ap, fmt);
+	int k = vsnprintf(o->p + o->n, o->cap - o->n, fmt, ap);
+	va_end(ap);
+	if (k < 0 || (size_t)k >= o->cap - o->n)
+		o->bad = 1;
+	else
+		o->n += (size_t)k;
+}
+
+static void metric(struct out *o, const char *name, const char *type, const char *help,
+		   unsigned long long value)
+{
+	put(o, "# HELP %s %s\n# TYPE %s %s\n%s %llu\n", name, help, name, type, name, value);
+}
+
+int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
+{
+	struct out o = {.p = buf, .cap = cap};
+	metric(&o, "visemed_sessions", "gauge", "Sessions open.", m->sessions);
+	metric(&o, "visemed_clients", "gauge", "WebSocket connections attached to sessions.",
+	       m->clients);
+	metric(&o, "visemed_connections_total", "counter", "WebSocket connections accepted.",
+	       m->connections_total);
+	metric(&o, "visemed_frames_sent_total", "counter", "Frame messages queued to consumers.",
+	       m->frames_sent);
+	metric(&o, "visemed_ticks_total", "counter", "Pacing ticks run.", m->ticks);
+	metric(&o, "visemed_ticks_late_total", "counter",
+	       "Pacing ticks that ran after the next one was due.", m->ticks_late);
+	metric(&o, "visemed_frames_skipped_total", "counter",
+	       "Frames of missed ticks, skipped rather than sent in a burst.",
+	       m->frames_skipped);
+	metric(&o, "visemed_frames_dropped_total", "counter",
+	       "Frames replaced by a newer one before a slow consumer took them.",
+	       m->frames_dropped);
+	metric(&o, "visemed_ring_overruns_total", "counter",
+	       "Captured samples dropped because the capture ring was full.", m->ring_overruns);
+	metric(&o, "visemed_log_lines_suppressed_total", "counter",
+	       "Log lines withheld by the per-session rate limit.", m->log_suppressed);
+	put(&o, "# HELP visemed_rejected_messages_total Client messages answered with an error, "
+		"by code.\n# TYPE visemed_rejected_messages_total counter\n");
+	for (int e = 0; e < VM_ERR_COUNT; e++)
+		put(&o, "visemed_rejected_messages_total{reason=\"%s\"} %llu\n",
+		    vm_error_code_name((enum vm_error_code)e), (unsigned long long)m->rejected[e]);
+	put(&o, "# HELP visemed_tick_duration_seconds Time spent in one pacing tick.\n"
+		"# TYPE visemed_tick_duration_seconds summary\n"
+		"visemed_tick_duration_seconds_sum %.9f\n"
+		"visemed_tick_duration_seconds_count %llu\n"
+		"# HELP visemed_tick_duration_seconds_max Longest pacing tick.\n"
+		"# TYPE visemed_tick_duration_seconds_max gauge\n"
+		"visemed_tick_duration_seconds_max %.9f\n",
+	    m->tick_seconds_sum, (unsigned long long)m->ticks, m->tick_seconds_max);
+	if (m->capture_up >= 0)
+		metric(&o, "visemed_capture_up", "gauge", "1 while the capture device delivers audio.",
+		       (unsigned long long)m->capture_up);
+	return o.bad ? -1 : (int)o.n;
+}

@@ -1,0 +1,31 @@
+/* visemed — the daemon's counters and their Prometheus text form.
+ * Main thread only (the capture thread's overruns are read from its ring). */
+#ifndef VISEMED_METRICS_H
+#define VISEMED_METRICS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "protocol.h"
+
+struct vm_metrics {
+	size_t sessions, clients;
+	uint64_t connections_total;
+	uint64_t frames_sent;
+	uint64_t frames_skipped; /* frames of missed ticks, never sent */
+	uint64_t frames_dropped; /* overwritten before a slow consumer took them */
+	uint64_t ticks, ticks_late;
+	uint64_t ring_overruns;
+	uint64_t rejected[VM_ERR_COUNT];
+	uint64_t log_suppressed;
+	double tick_seconds_sum, tick_seconds_max;
+	int capture_up; /* -1: no capture configured */
+};
+
+extern struct vm_metrics vm_metrics;
+
+/* Writes the Prometheus text exposition into buf; returns its length, or -1
+ * when it does not fit. */
+int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap);
+
+#endif

@@ -1,0 +1,792 @@
+/* visemed — the daemon's transport: libwebsockets, the pacing clock,
+ * signals, HTTP health and metrics, capture.  Protocol logic lives in
+ * src/session.c; this file moves bytes and time.
+ *
+ * Everything runs on the main thread inside the lws event loop (DESIGN §5).
+ * Three file descriptors are adopted into the loop as raw files:
+ *   - a timerfd ticking at 4 x fps on absolute CLOCK_MONOTONIC expirations
+ *     (the kernel re-arms it from its previous expiry, so it never drifts);
+ *     each tick sends the frames that are due and checks for stalled clients;
+ *   - a signalfd for SIGTERM, SIGINT and SIGHUP;
+ * Outgoing data per connection: a one-frame slot (latest frame wins) and a
+ * short queue of control messages, all preallocated when it connects; a
+ * consumer that takes nothing for client_max_lag_s is closed.
+ */
+#include <errno.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/signalfd.h>
+#include <sys/timerfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <libwebsockets.h>
+
+#include "metrics.h"
+#include "notify.h"
+#include "server.h"
+#include "session.h"
+#include "visemed/output.h"
+#ifdef VM_HAVE_PORTAUDIO
+#include "capture.h"
+#endif
+
+#define NS 1000000000LL
+#define CTRL_SLOTS 8
+#define CTRL_MAX 1024
+#define SHUTDOWN_GRACE_NS (NS * 9 / 10)
+#define CAPTURE_CHUNK 4096
+
+struct conn {
+	struct lws *wsi;
+	struct vm_session *session;
+	struct conn *prev, *next;
+	bool is_http;
+	/* outgoing */
+	unsigned char *frame; /* LWS_PRE + frame_cap */
+	size_t frame_cap, frame_len;
+	bool frame_pending;
+	unsigned char *ctrl[CTRL_SLOTS]; /* LWS_PRE + CTRL_MAX each */
+	size_t ctrl_len[CTRL_SLOTS];
+	/* messages leave in the order they were queued ("ended" after the
+	 * last frame): each gets a number */
+	uint64_t queued, frame_order, ctrl_order[CTRL_SLOTS];
+	int ctrl_head, ctrl_n;
+	int64_t waiting_since_ns; /* oldest unsent message; 0 = nothing waits */
+	bool close_after;         /* close once the queue is written */
+	bool closing;
+	/* incoming */
+	char *rx;
+	size_t rx_len, rx_cap;
+	bool rx_too_big, rx_binary_started;
+	/* HTTP */
+	char *http_body;
+	size_t http_len;
+};
+
+struct server {
+	struct vm_server_config cfg;
+	const char *config_path;
+	void (*overrides)(struct vm_server_config *, void *);
+	void *overrides_arg;
+	struct lws_context *ctx;
+	struct lws_vhost *vh;
+	struct vm_model *model;
+	struct vm_model *retired[16]; /* earlier models, kept for running sessions */
+	int n_retired;
+	struct vm_session **sessions;
+	size_t n_sessions;
+	struct vm_session *capture_session;
+	struct conn *conns;
+	int timer_fd, signal_fd;
+	bool stopping;
+	int64_t stop_deadline_ns;
+	int exit_code;
+	struct vm_notify *notify;
+#ifdef VM_HAVE_PORTAUDIO
+	struct vm_capture *capture;
+	bool capture_was_up;
+	float *capture_buf;
+#endif
+};
+
+static struct server srv;
+
+static int64_t now_ns(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (int64_t)ts.tv_sec * NS + ts.tv_nsec;
+}
+
+/* ---- outgoing ---- */
+
+static void conn_send(void *p, const char *msg, size_t len, bool is_frame)
+{
+	struct conn *c = p;
+	if (c->closing)
+		return;
+	if (is_frame) {
+		if (len > c->frame_cap)
+			return;
+		if (c->frame_pending)
+			vm_metrics.frames_dropped++; /* latest frame wins */
+		memcpy(c->frame + LWS_PRE, msg, len);
+		c->frame_len = len;
+		c->frame_pending = true;
+		c->frame_order = ++c->queued;
+	} else {
+		if (c->ctrl_n == CTRL_SLOTS || len > CTRL_MAX) {
+			vm_metrics.log_suppressed++;
+			return;
+		}
+		int at = (c->ctrl_head + c->ctrl_n) % CTRL_SLOTS;
+		memcpy(c->ctrl[at] + LWS_PRE, msg, len);
+		c->ctrl_len[at] = len;
+		c->ctrl_order[at] = ++c->queued;
+		c->ctrl_n++;
+	}
+	if (!c->waiting_since_ns)
+		c->waiting_since_ns = now_ns();
+	lws_callback_on_writable(c->wsi);
+}
+
+static void conn_close(void *p)
+{
+	struct conn *c = p;
+	c->close_after = true;
+	lws_callback_on_writable(c->wsi);
+}
+
+static bool conn_frame_pending(void *p)
+{
+	return ((struct conn *)p)->frame_pending;
+}
+
+static const struct vm_session_ops session_ops = {
+	.send = conn_send,
+	.close = conn_close,
+	.frame_pending = conn_frame_pending,
+};
+
+/* Writes one queued message; returns -1 to close the connection. */
+static int conn_writable(struct conn *c)
+{
+	if (c->closing)
+		return -1;
+	unsigned char *buf;
+	size_t len;
+	bool frame = false;
+	bool frame_first = c->frame_pending &&
+			   (!c->ctrl_n || c->frame_order < c->ctrl_order[c->ctrl_head]);
+	if (c->ctrl_n && !frame_first) {
+		buf = c->ctrl[c->ctrl_head];
+		len = c->ctrl_len[c->ctrl_head];
+	} else if (c->frame_pending) {
+		buf = c->frame;
+		len = c->frame_len;
+		frame = true;
+	} else {
+		if (c->close_after) {
+			lws_close_reason(c->wsi, LWS_CLOSE_STATUS_POLICY_VIOLATION, NULL, 0);
+			return -1;
+		}
+		return 0;
+	}
+	if (lws_write(c->wsi, buf + LWS_PRE, len, LWS_WRITE_TEXT) < (int)len)
+		return -1;
+	if (frame) {
+		c->frame_pending = false;
+		if (c->session)
+			vm_session_writable(c->session, c);
+	} else {
+		c->ctrl_head = (c->ctrl_head + 1) % CTRL_SLOTS;
+		c->ctrl_n--;
+	}
+	c->waiting_since_ns = (c->ctrl_n || c->frame_pending) ? now_ns() : 0;
+	if (c->ctrl_n || c->frame_pending || c->close_after)
+		lws_callback_on_writable(c->wsi);
+	return 0;
+}
+
+static void send_fatal(struct conn *c, enum vm_error_code e, const char *message)
+{
+	char buf[512];
+	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
+	vm_metrics.rejected[e]++;
+	conn_send(c, buf, n, false);
+	conn_close(c);
+}
+
+/* ---- sessions ---- */
+
+static struct vm_session_config session_config(void)
+{
+	return (struct vm_session_config){
+		.model = srv.model,
+		.ops = &session_ops,
+		.fps = srv.cfg.fps,
+		.lookahead_s = srv.cfg.lookahead_s,
+		.max_clients = srv.cfg.max_clients_per_session,
+		.max_events = srv.cfg.max_phonemes,
+		.idle_timeout_s = srv.cfg.session_idle_timeout_s,
+		.log_lines_per_s = srv.cfg.log_lines_per_s,
+	};
+}
+
+static struct vm_session *find_session(const char *id)
+{
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		if (!strcmp(vm_session_id(srv.sessions[i]), id))
+			return srv.sessions[i];
+	return NULL;
+}
+
+static struct vm_session *open_session(const char *id)
+{
+	struct vm_session *s = find_session(id);
+	if (s || srv.n_sessions >= srv.cfg.max_sessions)
+		return s;
+	struct vm_session_config sc = session_config();
+	s = vm_session_new(id, &sc);
+	if (!s)
+		return NULL;
+	srv.sessions[srv.n_sessions++] = s;
+	vm_metrics.sessions = srv.n_sessions;
+	return s;
+}
+
+static void drop_expired_sessions(int64_t now)
+{
+	for (size_t i = 0; i < srv.n_sessions;) {
+		if (vm_session_expired(srv.sessions[i], now)) {
+			vm_session_free(srv.sessions[i]);
+			srv.sessions[i] = srv.sessions[--srv.n_sessions];
+		} else {
+			i++;
+		}
+	}
+	vm_metrics.sessions = srv.n_sessions;
+}
+
+/* ---- connections ---- */
+
+static int conn_init(struct conn *c, struct lws *wsi)
+{
+	memset(c, 0, sizeof *c);
+	c->wsi = wsi;
+	c->frame_cap = vm_output_frame_max(VM_MAX_VISEMES);
+	c->frame = malloc(LWS_PRE + c->frame_cap);
+	if (!c->frame)
+		return -1;
+	for (int i = 0; i < CTRL_SLOTS; i++)
+		if (!(c->ctrl[i] = malloc(LWS_PRE + CTRL_MAX)))
+			return -1;
+	c->next = srv.conns;
+	if (srv.conns)
+		srv.conns->prev = c;
+	srv.conns = c;
+	return 0;
+}
+
+static void conn_destroy(struct conn *c)
+{
+	if (c->session) {
+		vm_session_detach(c->session, c, now_ns());
+		c->session = NULL;
+		vm_metrics.clients--;
+	}
+	if (c->prev)
+		c->prev->next = c->next;
+	else if (srv.conns == c)
+		srv.conns = c->next;
+	if (c->next)
+		c->next->prev = c->prev;
+	c->prev = c->next = NULL;
+	free(c->frame);
+	for (int i = 0; i < CTRL_SLOTS; i++)
+		free(c->ctrl[i]);
+	free(c->rx);
+	free(c->http_body);
+	c->frame = NULL;
+	c->rx = NULL;
+	c->http_body = NULL;
+	memset(c->ctrl, 0, sizeof c->ctrl);
+}
+
+static void on_established(struct conn *c, struct lws *wsi)
+{
+	char path[256] = "", id[72];
+	vm_metrics.connections_total++;
+	if (conn_init(c, wsi) < 0) {
+		lws_set_timeout(wsi, PENDING_TIMEOUT_USER_OK, LWS_TO_KILL_ASYNC);
+		return;
+	}
+	lws_hdr_copy(wsi, path, sizeof path, WSI_TOKEN_GET_URI);
+	if (srv.stopping) {
+		send_fatal(c, VM_ERR_SHUTDOWN, "the daemon is stopping");
+		return;
+	}
+	if (!vm_protocol_session_id(path, id, sizeof id)) {
+		send_fatal(c, VM_ERR_BAD_PATH,
+			   "connect to /v1/sessions/{id}, id of 1-64 characters A-Za-z0-9_.-");
+		return;
+	}
+	struct vm_session *s = open_session(id);
+	if (!s) {
+		char msg[128];
+		snprintf(msg, sizeof msg, "the daemon already serves %zu sessions", srv.n_sessions);
+		send_fatal(c, VM_ERR_TOO_MANY_SESSIONS, msg);
+		return;
+	}
+	if (vm_session_attach(s, c, now_ns()) == 0) {
+		c->session = s;
+		vm_metrics.clients++;
+	}
+}
+
+/* Text messages may arrive in fragments: reassemble up to the limit. */
+static void on_receive(struct conn *c, const void *in, size_t len)
+{
+	struct lws *wsi = c->wsi;
+	bool first = lws_is_first_fragment(wsi), last = lws_is_final_fragment(wsi);
+	if (!c->session)
+		return;
+	int64_t now = now_ns();
+	if (lws_frame_is_binary(wsi)) {
+		vm_session_audio(c->session, c, in, len, first, last, now);
+		return;
+	}
+	if (first) {
+		c->rx_len = 0;
+		c->rx_too_big = false;
+	}
+	if (!c->rx_too_big) {
+		if (c->rx_len + len > srv.cfg.max_message_bytes) {
+			c->rx_too_big = true;
+			char msg[128];
+			snprintf(msg, sizeof msg, "a message larger than %zu bytes; discarded",
+				 srv.cfg.max_message_bytes);
+			vm_session_error(c->session, c, VM_ERR_TOO_BIG, msg);
+		} else {
+			if (c->rx_len + len > c->rx_cap) {
+				size_t cap = c->rx_cap ? c->rx_cap : 4096;
+				while (cap < c->rx_len + len)
+					cap *= 2;
+				char *p = realloc(c->rx, cap);
+				if (!p) {
+					c->rx_too_big = true;
+					return;
+				}
+				c->rx = p;
+				c->rx_cap = cap;
+			}
+			memcpy(c->rx + c->rx_len, in, len);
+			c->rx_len += len;
+		}
+	}
+	if (last && !c->rx_too_big)
+		vm_session_text(c->session, c, c->rx, c->rx_len, now);
+}
+
+/* ---- HTTP ---- */
+
+static int http_request(struct conn *c, struct lws *wsi, const char *uri)
+{
+	memset(c, 0, sizeof *c);
+	c->is_http = true;
+	int status = HTTP_STATUS_OK;
+	const char *type = "text/plain; charset=utf-8";
+	if (!strcmp(uri, "/healthz")) {
+		c->http_body = strdup(srv.stopping ? "stopping\n" : "ok\n");
+		if (srv.stopping)
+			status = HTTP_STATUS_SERVICE_UNAVAILABLE;
+	} else if (!strcmp(uri, "/metrics")) {
+		size_t cap = 16384;
+		c->http_body = malloc(cap);
+		int n = c->http_body ? vm_metrics_render(&vm_metrics, c->http_body, cap) : -1;
+		if (n < 0) {
+			free(c->http_body);
+			c->http_body = NULL;
+		}
+		type = "text/plain; version=0.0.4; charset=utf-8";
+	} else {
+		c->http_body = strdup("not found: visemed serves /healthz, /metrics and "
+				      "WebSocket sessions at /v1/sessions/{id}\n");
+		status = HTTP_STATUS_NOT_FOUND;
+	}
+	if (!c->http_body)
+		return -1;
+	c->http_len = strlen(c->http_body);
+	unsigned char hdr[LWS_PRE + 512], *start = hdr + LWS_PRE, *p = start,
+					  *end = hdr + sizeof hdr - 1;
+	if (lws_add_http_common_headers(wsi, (unsigned int)status, type, c->http_len, &p, end) ||
+	    lws_finalize_write_http_header(wsi, start, &p, end))
+		return -1;
+	lws_callback_on_writable(wsi);
+	return 0;
+}
+
+static int http_writable(struct conn *c, struct lws *wsi)
+{
+	if (!c->http_body)
+		return -1;
+	unsigned char *buf = malloc(LWS_PRE + c->http_len);
+	if (!buf)
+		return -1;
+	memcpy(buf + LWS_PRE, c->http_body, c->http_len);
+	int n = lws_write(wsi, buf + LWS_PRE, c->http_len, LWS_WRITE_HTTP_FINAL);
+	free(buf);
+	free(c->http_body);
+	c->http_body = NULL;
+	if (n < (int)c->http_len)
+		return -1;
+	return lws_http_transaction_completed(wsi) ? -1 : 0;
+}
+
+/* ---- the clock, signals, capture ---- */
+
+static void reload(void);
+
+static void check_stalled(int64_t now)
+{
+	int64_t lag = (int64_t)(srv.cfg.client_max_lag_s * NS);
+	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (c->closing || !c->waiting_since_ns || now - c->waiting_since_ns <= lag)
+			continue;
+		/* Its socket is full: no message can reach it; just close. */
+		vm_metrics.rejected[VM_ERR_TOO_SLOW]++;
+		fprintf(stderr, "visemed: closing a client of session %s: it took nothing for %g s\n",
+			c->session ? vm_session_id(c->session) : "-", srv.cfg.client_max_lag_s);
+		c->closing = true;
+		lws_set_timeout(c->wsi, PENDING_TIMEOUT_USER_OK, LWS_TO_KILL_ASYNC);
+	}
+}
+
+#ifdef VM_HAVE_PORTAUDIO
+static void poll_capture(int64_t now)
+{
+	if (!srv.capture)
+		return;
+	bool up;
+	size_t n;
+	do {
+		n = vm_capture_poll(srv.capture, now, srv.capture_buf, CAPTURE_CHUNK, &up);
+		if (up && !srv.capture_was_up) {
+			vm_session_start_local(srv.capture_session, srv.cfg.capture.sample_rate, now);
+		} else if (!up && srv.capture_was_up) {
+			vm_session_end_local(srv.capture_session, "device_lost");
+		}
+		srv.capture_was_up = up;
+		vm_session_local_audio(srv.capture_session, srv.capture_buf, n, now);
+	} while (n == CAPTURE_CHUNK);
+	vm_metrics.capture_up = up;
+	vm_metrics.ring_overruns = vm_capture_overruns(srv.capture);
+}
+#endif
+
+static void on_tick(void)
+{
+	uint64_t expirations = 0;
+	if (read(srv.timer_fd, &expirations, sizeof expirations) != sizeof expirations)
+		return;
+	int64_t t0 = now_ns();
+	vm_metrics.ticks++;
+	if (expirations > 1)
+		vm_metrics.ticks_late += expirations - 1;
+#ifdef VM_HAVE_PORTAUDIO
+	poll_capture(t0);
+#endif
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		vm_session_tick(srv.sessions[i], t0);
+	check_stalled(t0);
+	drop_expired_sessions(t0);
+	vm_notify_watchdog(srv.notify, t0);
+	double dt = (double)(now_ns() - t0) / NS;
+	vm_metrics.tick_seconds_sum += dt;
+	if (dt > vm_metrics.tick_seconds_max)
+		vm_metrics.tick_seconds_max = dt;
+	if (srv.stopping && (srv.conns == NULL || t0 > srv.stop_deadline_ns))
+		lws_cancel_service(srv.ctx);
+}
+
+static void begin_shutdown(void)
+{
+	if (srv.stopping)
+		return;
+	srv.stopping = true;
+	srv.stop_deadline_ns = now_ns() + SHUTDOWN_GRACE_NS;
+	vm_notify_stopping(srv.notify);
+	fprintf(stderr, "visemed: stopping\n");
+	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (c->closing)
+			continue;
+		lws_close_reason(c->wsi, LWS_CLOSE_STATUS_GOINGAWAY, (unsigned char *)"shutdown", 8);
+		c->closing = true;
+		lws_callback_on_writable(c->wsi);
+	}
+}
+
+static void on_signal(void)
+{
+	struct signalfd_siginfo si;
+	while (read(srv.signal_fd, &si, sizeof si) == sizeof si) {
+		if (si.ssi_signo == SIGHUP)
+			reload();
+		else
+			begin_shutdown();
+	}
+}
+
+/* ---- the lws callback ---- */
+
+static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in,
+		    size_t len)
+{
+	struct conn *c = user;
+	switch (reason) {
+	case LWS_CALLBACK_ESTABLISHED:
+		on_established(c, wsi);
+		break;
+	case LWS_CALLBACK_RECEIVE:
+		on_receive(c, in, len);
+		break;
+	case LWS_CALLBACK_SERVER_WRITEABLE:
+		return conn_writable(c);
+	case LWS_CALLBACK_CLOSED:
+		conn_destroy(c);
+		break;
+	case LWS_CALLBACK_HTTP:
+		return http_request(c, wsi, in ? (const char *)in : "/");
+	case LWS_CALLBACK_HTTP_WRITEABLE:
+		return http_writable(c, wsi);
+	case LWS_CALLBACK_CLOSED_HTTP:
+		if (c && c->is_http) {
+			free(c->http_body);
+			c->http_body = NULL;
+		}
+		break;
+	case LWS_CALLBACK_RAW_RX_FILE: {
+		int fd = lws_get_socket_fd(wsi);
+		if (fd == srv.timer_fd)
+			on_tick();
+		else if (fd == srv.signal_fd)
+			on_signal();
+		break;
+	}
+	case LWS_CALLBACK_EVENT_WAIT_CANCELLED:
+		break;
+	default:
+		break;
+	}
+	return 0;
+}
+
+static const struct lws_protocols protocols[] = {
+	/* First: WebSocket connections without a subprotocol and HTTP land
+	 * here; clients asking for visemed.v1 too. */
+	{"visemed.v1", callback, sizeof(struct conn), 4096, 0, NULL, 0},
+	{"visemed-raw", callback, 0, 0, 0, NULL, 0},
+	{NULL, NULL, 0, 0, 0, NULL, 0},
+};
+
+/* ---- set-up ---- */
+
+static int load_model(struct vm_model **out, const struct vm_server_config *c)
+{
+	char why[320];
+	*out = c->model_path[0] ? vm_model_load(c->model_path, why, sizeof why)
+				: vm_model_default(why, sizeof why);
+	if (!*out) {
+		fprintf(stderr, "visemed serve: %s\n", why);
+		return -1;
+	}
+	return 0;
+}
+
+static void reload(void)
+{
+	struct vm_server_config c;
+	vm_server_config_init(&c);
+	char why[320];
+	if (srv.config_path && vm_server_config_load(srv.config_path, &c, why, sizeof why) < 0) {
+		fprintf(stderr, "visemed: reload failed, keeping the running settings: %s\n", why);
+		return;
+	}
+	if (srv.overrides)
+		srv.overrides(&c, srv.overrides_arg);
+	struct vm_model *m = NULL;
+	if (load_model(&m, &c) < 0) {
+		fprintf(stderr, "visemed: reload failed, keeping the running settings\n");
+		return;
+	}
+	/* What cannot change without a restart. */
+	if (strcmp(c.address, srv.cfg.address) || c.port != srv.cfg.port)
+		fprintf(stderr, "visemed: reload: the listen address and port need a restart\n");
+	if (c.capture.enabled != srv.cfg.capture.enabled ||
+	    strcmp(c.capture.device, srv.cfg.capture.device) ||
+	    c.capture.sample_rate != srv.cfg.capture.sample_rate)
+		fprintf(stderr, "visemed: reload: capture settings need a restart\n");
+	if (c.max_clients_per_session != srv.cfg.max_clients_per_session)
+		fprintf(stderr, "visemed: reload: max_clients_per_session applies to new sessions\n");
+	if (srv.n_retired == (int)(sizeof srv.retired / sizeof *srv.retired)) {
+		fprintf(stderr, "visemed: reload: too many models loaded; restart to reload again\n");
+		vm_model_free(m);
+		return;
+	}
+	srv.retired[srv.n_retired++] = srv.model;
+	srv.model = m;
+	snprintf(c.address, sizeof c.address, "%s", srv.cfg.address);
+	c.port = srv.cfg.port;
+	c.capture = srv.cfg.capture;
+	srv.cfg = c;
+	struct vm_session_config sc = session_config();
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		vm_session_set_config(srv.sessions[i], &sc);
+	fprintf(stderr, "visemed: reloaded: limits, log and fps now; the model and lookahead "
+			"from each session's next utterance\n");
+}
+
+static int adopt(int fd)
+{
+	lws_sock_file_fd_type u = {.filefd = fd};
+	return lws_adopt_descriptor_vhost(srv.vh, LWS_ADOPT_RAW_FILE_DESC, u, "visemed-raw", NULL)
+		       ? 0
+		       : -1;
+}
+
+static int start_clock(void)
+{
+	srv.timer_fd = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
+	if (srv.timer_fd < 0)
+		return -1;
+	long period = (long)llround(1e9 / (srv.cfg.fps * 4.0));
+	struct timespec now;
+	clock_gettime(CLOCK_MONOTONIC, &now);
+	struct itimerspec its = {
+		.it_interval = {.tv_sec = 0, .tv_nsec = period},
+		.it_value = {.tv_sec = now.tv_sec + 1, .tv_nsec = 0},
+	};
+	if (timerfd_settime(srv.timer_fd, TFD_TIMER_ABSTIME, &its, NULL) < 0)
+		return -1;
+	return adopt(srv.timer_fd);
+}
+
+static int start_signals(void)
+{
+	sigset_t set;
+	sigemptyset(&set);
+	sigaddset(&set, SIGTERM);
+	sigaddset(&set, SIGINT);
+	sigaddset(&set, SIGHUP);
+	srv.signal_fd = signalfd(-1, &set, SFD_NONBLOCK | SFD_CLOEXEC);
+	if (srv.signal_fd < 0)
+		return -1;
+	return adopt(srv.signal_fd);
+}
+
+static void write_port_file(void)
+{
+	if (!srv.cfg.port_file[0])
+		return;
+	int port = lws_get_vhost_listen_port(srv.vh);
+	FILE *f = fopen(srv.cfg.port_file, "w");
+	if (f) {
+		fprintf(f, "%d\n", port);
+		fclose(f);
+	}
+}
+
+static void lws_log_line(int level, const char *line)
+{
+	(void)level;
+	fprintf(stderr, "visemed: lws: %s", line);
+}
+
+int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
+		  void (*overrides)(struct vm_server_config *c, void *arg), void *arg)
+{
+	memset(&srv, 0, sizeof srv);
+	srv.cfg = *cfg;
+	srv.config_path = config_path;
+	srv.overrides = overrides;
+	srv.overrides_arg = arg;
+	srv.timer_fd = srv.signal_fd = -1;
+	int rc = 1;
+
+	/* Signals go to the signalfd only; block them before any thread
+	 * (PortAudio's) exists so that it inherits the mask. */
+	sigset_t set;
+	sigemptyset(&set);
+	sigaddset(&set, SIGTERM);
+	sigaddset(&set, SIGINT);
+	sigaddset(&set, SIGHUP);
+	pthread_sigmask(SIG_BLOCK, &set, NULL);
+	signal(SIGPIPE, SIG_IGN);
+
+	if (load_model(&srv.model, cfg) < 0)
+		return 1;
+	srv.sessions = calloc(cfg->max_sessions + 1, sizeof *srv.sessions);
+	if (!srv.sessions) {
+		fprintf(stderr, "visemed serve: out of memory\n");
+		goto out;
+	}
+	lws_set_log_level(LLL_ERR | LLL_WARN, lws_log_line);
+	struct lws_context_creation_info info;
+	memset(&info, 0, sizeof info);
+	info.port = cfg->port;
+	info.iface = cfg->address;
+	info.protocols = protocols;
+	info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_VALIDATE_UTF8;
+	info.fd_limit_per_thread = 0;
+	info.timeout_secs = 10;
+	srv.ctx = lws_create_context(&info);
+	if (!srv.ctx) {
+		fprintf(stderr, "visemed serve: cannot listen on %s:%d (in use, or not an address "
+				"of this machine?)\n",
+			cfg->address, cfg->port);
+		goto out;
+	}
+	srv.vh = lws_get_vhost_by_name(srv.ctx, "default");
+	if (!srv.vh || start_clock() < 0 || start_signals() < 0) {
+		fprintf(stderr, "visemed serve: cannot set up the clock or signals: %s\n",
+			strerror(errno));
+		goto out;
+	}
+#ifdef VM_HAVE_PORTAUDIO
+	if (cfg->capture.enabled) {
+		char why[256];
+		srv.capture_session = open_session(cfg->capture.session);
+		srv.capture_buf = malloc(CAPTURE_CHUNK * sizeof(float));
+		srv.capture = vm_capture_new(cfg->capture.device, cfg->capture.sample_rate,
+					     cfg->capture.retry_s, why, sizeof why);
+		if (!srv.capture || !srv.capture_session || !srv.capture_buf) {
+			fprintf(stderr, "visemed serve: capture: %s\n",
+				srv.capture ? "out of memory" : why);
+			goto out;
+		}
+		vm_session_start_local(srv.capture_session, cfg->capture.sample_rate, now_ns());
+		vm_metrics.capture_up = 0;
+	}
+#else
+	if (cfg->capture.enabled) {
+		fprintf(stderr, "visemed serve: this build has no PortAudio; capture unavailable\n");
+		goto out;
+	}
+#endif
+	write_port_file();
+	fprintf(stderr, "visemed: serving on %s:%d (WebSocket /v1/sessions/{id}, /healthz, "
+			"/metrics)\n",
+		cfg->address, lws_get_vhost_listen_port(srv.vh));
+	srv.notify = vm_notify_new();
+	vm_notify_ready(srv.notify);
+
+	while (!srv.stopping || (srv.conns && now_ns() < srv.stop_deadline_ns))
+		if (lws_service(srv.ctx, 0) < 0)
+			break;
+	rc = 0;
+out:
+	if (srv.ctx)
+		lws_context_destroy(srv.ctx);
+#ifdef VM_HAVE_PORTAUDIO
+	vm_capture_free(srv.capture);
+	free(srv.capture_buf);
+#endif
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		vm_session_free(srv.sessions[i]);
+	free(srv.sessions);
+	vm_model_free(srv.model);
+	for (int i = 0; i < srv.n_retired; i++)
+		vm_model_free(srv.retired[i]);
+	if (srv.timer_fd >= 0)
+		close(srv.timer_fd);
+	if (srv.signal_fd >= 0)
+		close(srv.signal_fd);
+	vm_notify_free(srv.notify);
+	if (rc == 0)
+		fprintf(stderr, "visemed: stopped\n");
+	return rc;
+}

@@ -1,0 +1,783 @@
+/* visemed — a session of the daemon (see session.h and docs/PROTOCOL.md).
+ *
+ * An utterance runs from `start` to `ended`:
+ *   IDLE --start--> RUNNING --end / idle / producer gone--> ENDING --last frame--> IDLE
+ * Audio is analysed as it arrives; frames are produced by the pacing tick
+ * (realtime) or as soon as the data and the consumers allow (asap).
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+
+#include <cjson/cJSON.h>
+
+#include "metrics.h"
+#include "session.h"
+#include "visemed/analyser.h"
+#include "visemed/output.h"
+#include "visemed/scheduler.h"
+
+#define NS 1000000000LL
+#define AUDIO_CHUNK 1024
+#define MAX_ITEM_ERRORS 8
+#define CONTROL_MAX 1024
+
+enum state { IDLE, RUNNING, ENDING };
+enum encoding { S16LE, F32LE };
+
+struct consumer {
+	void *conn;
+	bool frames;
+};
+
+struct vm_session {
+	char id[65];
+	struct vm_session_config cfg;
+	struct consumer *cons;
+	size_t n_cons;
+	void *producer;
+	bool local;             /* fed by the capture device, not a connection */
+	int64_t empty_since_ns; /* when the last connection left; 0 = attached */
+
+	/* the utterance */
+	enum state state;
+	struct vm_analyser *a;
+	double rate;
+	enum encoding enc;
+	struct vm_scheduler *sch;
+	const struct vm_model *sch_model; /* model the scheduler was built on */
+	double lookahead;
+	bool asap;
+	uint64_t samples;
+	bool have_t0;
+	int64_t t0_ns;
+	uint64_t next_k, frames;
+	int64_t last_input_ns;
+	const char *end_reason; /* why the audio ended: for `ended` */
+
+	/* buffers, sized when the model is known */
+	float *weights;
+	char *frame_msg;
+	size_t frame_cap;
+	uint8_t carry[4];
+	size_t carry_len;
+	bool audio_refused; /* the current binary message was refused */
+	union {
+		int16_t s16[AUDIO_CHUNK];
+		float f32[AUDIO_CHUNK];
+	} conv;
+
+	/* log rate limit */
+	int64_t log_window_ns;
+	int log_count;
+};
+
+static void slog(struct vm_session *s, int64_t now, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+static void slog(struct vm_session *s, int64_t now, const char *fmt, ...)
+{
+	if (now - s->log_window_ns >= NS) {
+		s->log_window_ns = now;
+		s->log_count = 0;
+	}
+	if (s->log_count++ >= s->cfg.log_lines_per_s) {
+		vm_metrics.log_suppressed++;
+		return;
+	}
+	char line[512];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(line, sizeof line, fmt, ap);
+	va_end(ap);
+	fprintf(stderr, "visemed: session %s: %s\n", s->id, line);
+}
+
+static void send_control(struct vm_session *s, void *conn, const char *msg, size_t len)
+{
+	s->cfg.ops->send(conn, msg, len, false);
+}
+
+static void broadcast(struct vm_session *s, const char *msg, size_t len)
+{
+	for (size_t i = 0; i < s->n_cons; i++)
+		send_control(s, s->cons[i].conn, msg, len);
+}
+
+static int64_t log_now; /* the time of the message being handled, for slog */
+
+void vm_session_error(struct vm_session *s, void *conn, enum vm_error_code e, const char *message)
+{
+	char buf[512];
+	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
+	vm_metrics.rejected[e]++;
+	slog(s, log_now, "%s: %s", vm_error_code_name(e), message);
+	send_control(s, conn, buf, n);
+	if (vm_error_code_fatal(e))
+		s->cfg.ops->close(conn);
+}
+
+static void errorf(struct vm_session *s, void *conn, enum vm_error_code e, const char *fmt, ...)
+	__attribute__((format(printf, 4, 5)));
+static void errorf(struct vm_session *s, void *conn, enum vm_error_code e, const char *fmt, ...)
+{
+	char msg[300];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	va_end(ap);
+	vm_session_error(s, conn, e, msg);
+}
+
+struct vm_session *vm_session_new(const char *id, const struct vm_session_config *c)
+{
+	struct vm_session *s = calloc(1, sizeof *s);
+	if (!s)
+		return NULL;
+	snprintf(s->id, sizeof s->id, "%s", id);
+	s->cfg = *c;
+	s->cons = calloc(c->max_clients ? c->max_clients : 1, sizeof *s->cons);
+	s->frame_cap = vm_output_frame_max(VM_MAX_VISEMES);
+	s->frame_msg = malloc(s->frame_cap);
+	s->weights = calloc(VM_MAX_VISEMES, sizeof *s->weights);
+	if (!s->cons || !s->frame_msg || !s->weights) {
+		vm_session_free(s);
+		return NULL;
+	}
+	return s;
+}
+
+void vm_session_free(struct vm_session *s)
+{
+	if (!s)
+		return;
+	vm_scheduler_free(s->sch);
+	vm_analyser_free(s->a);
+	free(s->cons);
+	free(s->frame_msg);
+	free(s->weights);
+	free(s);
+}
+
+const char *vm_session_id(const struct vm_session *s)
+{
+	return s->id;
+}
+
+const struct vm_model *vm_session_model(const struct vm_session *s)
+{
+	return s->sch ? s->sch_model : s->cfg.model;
+}
+
+void vm_session_set_config(struct vm_session *s, const struct vm_session_config *c)
+{
+	/* max_clients is fixed at creation (the consumer array) */
+	size_t keep = s->cfg.max_clients;
+	s->cfg = *c;
+	s->cfg.max_clients = keep;
+}
+
+size_t vm_session_clients(const struct vm_session *s)
+{
+	return s->n_cons;
+}
+
+static void send_ready(struct vm_session *s, void *conn)
+{
+	const struct vm_model *m = s->sch_model;
+	char buf[CONTROL_MAX];
+	size_t n = (size_t)snprintf(buf, sizeof buf, "{\"type\":\"ready\",\"session\":\"%s\",\"names\":[",
+				    s->id);
+	for (int v = 0; v < m->n_visemes && n < sizeof buf; v++)
+		n += (size_t)snprintf(buf + n, sizeof buf - n, v ? ",\"%s\"" : "\"%s\"",
+				      m->visemes[v].name);
+	if (n < sizeof buf)
+		n += (size_t)snprintf(buf + n, sizeof buf - n,
+				      "],\"fps\":%g,\"lookahead_ms\":%g,\"pacing\":\"%s\","
+				      "\"sample_rate\":%g}",
+				      s->cfg.fps, s->lookahead * 1e3, s->asap ? "asap" : "realtime",
+				      s->rate);
+	if (n >= sizeof buf)
+		n = sizeof buf - 1;
+	send_control(s, conn, buf, n);
+}
+
+static double duration_s(const struct vm_session *s)
+{
+	return (double)s->samples / s->rate;
+}
+
+static void finish_utterance(struct vm_session *s, const char *reason)
+{
+	char buf[256];
+	int n = snprintf(buf, sizeof buf,
+			 "{\"type\":\"ended\",\"frames\":%llu,\"duration_s\":%.6f,\"reason\":\"%s\"}",
+			 (unsigned long long)s->frames, duration_s(s), reason);
+	broadcast(s, buf, (size_t)n);
+	s->state = IDLE;
+	s->producer = NULL;
+	s->have_t0 = false;
+}
+
+/* Stops taking audio: the rest of the frames follow, then `ended`. */
+static void end_audio(struct vm_session *s, const char *reason)
+{
+	if (s->state != RUNNING)
+		return;
+	vm_analyser_finish(s->a);
+	s->state = ENDING;
+	s->end_reason = reason;
+	if (s->samples == 0)
+		finish_utterance(s, reason);
+}
+
+static void produce(struct vm_session *s, uint64_t k)
+{
+	const struct vm_model *m = s->sch_model;
+	struct vm_frame_out f = {.weights = s->weights};
+	vm_scheduler_frame(s->sch, (double)k / s->cfg.fps, &f);
+	int len = vm_output_frame_json(s->frame_msg, s->frame_cap, k, &f, m->n_visemes, true);
+	if (len < 0)
+		return;
+	for (size_t i = 0; i < s->n_cons; i++) {
+		if (!s->cons[i].frames)
+			continue;
+		s->cfg.ops->send(s->cons[i].conn, s->frame_msg, (size_t)len, true);
+		vm_metrics.frames_sent++;
+	}
+	s->frames++;
+}
+
+static bool complete(const struct vm_session *s)
+{
+	return s->state == ENDING && (double)s->next_k / s->cfg.fps >= duration_s(s);
+}
+
+/* asap: the next frame as soon as its audio is in and every consumer took
+ * the previous one. */
+static void pump(struct vm_session *s)
+{
+	while (s->state != IDLE && s->asap) {
+		if (complete(s)) {
+			finish_utterance(s, s->end_reason);
+			return;
+		}
+		for (size_t i = 0; i < s->n_cons; i++)
+			if (s->cons[i].frames && s->cfg.ops->frame_pending(s->cons[i].conn))
+				return;
+		double t = (double)s->next_k / s->cfg.fps;
+		if (s->state == RUNNING && duration_s(s) < t + s->lookahead)
+			return;
+		produce(s, s->next_k++);
+	}
+}
+
+int vm_session_tick(struct vm_session *s, int64_t now)
+{
+	if (s->state == IDLE)
+		return 0;
+	log_now = now;
+	if (s->state == RUNNING && !s->local && s->cfg.idle_timeout_s > 0 &&
+	    now - s->last_input_ns > (int64_t)(s->cfg.idle_timeout_s * NS)) {
+		slog(s, now, "the producer sent nothing for %g s; utterance ended",
+		     s->cfg.idle_timeout_s);
+		end_audio(s, "idle");
+		if (s->state == IDLE)
+			return 0;
+	}
+	if (s->asap) {
+		pump(s);
+		return 0;
+	}
+	if (!s->have_t0) {
+		if (s->state == ENDING)
+			finish_utterance(s, s->end_reason);
+		return 0;
+	}
+	/* frame k is due at t0 + lookahead + k / fps */
+	double since = (double)(now - s->t0_ns) / NS - s->lookahead;
+	if (since < 0.0)
+		return 0;
+	uint64_t due = (uint64_t)floor(since * s->cfg.fps + 1e-9);
+	if (due < s->next_k)
+		return 0;
+	if (due > s->next_k) { /* missed ticks: skip, never burst */
+		vm_metrics.frames_skipped += due - s->next_k;
+		s->next_k = due;
+	}
+	if (complete(s)) {
+		finish_utterance(s, s->end_reason);
+		return 0;
+	}
+	produce(s, s->next_k++);
+	if (complete(s))
+		finish_utterance(s, s->end_reason);
+	return 1;
+}
+
+void vm_session_writable(struct vm_session *s, void *conn)
+{
+	(void)conn;
+	if (s->asap)
+		pump(s);
+}
+
+bool vm_session_expired(const struct vm_session *s, int64_t now)
+{
+	return !s->local && s->n_cons == 0 && s->empty_since_ns &&
+	       now - s->empty_since_ns >= (int64_t)(s->cfg.idle_timeout_s * NS);
+}
+
+int vm_session_attach(struct vm_session *s, void *conn, int64_t now)
+{
+	log_now = now;
+	if (s->n_cons >= s->cfg.max_clients) {
+		errorf(s, conn, VM_ERR_TOO_MANY_CLIENTS, "session %s already has %zu clients", s->id,
+		       s->n_cons);
+		return -ENOSPC;
+	}
+	s->cons[s->n_cons++] = (struct consumer){.conn = conn, .frames = true};
+	s->empty_since_ns = 0;
+	if (s->state != IDLE)
+		send_ready(s, conn);
+	return 0;
+}
+
+void vm_session_detach(struct vm_session *s, void *conn, int64_t now)
+{
+	log_now = now;
+	for (size_t i = 0; i < s->n_cons; i++) {
+		if (s->cons[i].conn != conn)
+			continue;
+		s->cons[i] = s->cons[--s->n_cons];
+		break;
+	}
+	if (s->producer == conn) {
+		s->producer = NULL;
+		if (s->state == RUNNING)
+			end_audio(s, "producer_left");
+	}
+	if (s->n_cons == 0) {
+		s->empty_since_ns = now ? now : 1;
+		if (s->state != IDLE && !s->local)
+			finish_utterance(s, "producer_left");
+	}
+}
+
+/* ---- messages ---- */
+
+static bool is_producer(struct vm_session *s, void *conn, const char *what)
+{
+	if (s->state == IDLE) {
+		errorf(s, conn, VM_ERR_NOT_STARTED, "%s before start", what);
+		return false;
+	}
+	/* A capture session takes phonemes and emotions from any client. */
+	bool annotation = !strcmp(what, "phonemes") || !strcmp(what, "emotion");
+	if (s->producer != conn && !(s->local && annotation)) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "%s from a connection that is not the producer",
+		       what);
+		return false;
+	}
+	if (s->state == ENDING) {
+		errorf(s, conn, VM_ERR_NOT_STARTED, "%s after end", what);
+		return false;
+	}
+	return true;
+}
+
+static bool field_number(struct vm_session *s, void *conn, const cJSON *o, const char *key,
+			 double lo, double hi, double *out)
+{
+	const cJSON *j = cJSON_GetObjectItemCaseSensitive(o, key);
+	if (!j)
+		return true;
+	if (!cJSON_IsNumber(j) || !(j->valuedouble >= lo && j->valuedouble <= hi)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: %s must be a number from %g to %g", key, lo,
+		       hi);
+		return false;
+	}
+	*out = j->valuedouble;
+	return true;
+}
+
+static const char *field_string(struct vm_session *s, void *conn, const cJSON *o,
+				const char *msg, const char *key, bool *ok)
+{
+	const cJSON *j = cJSON_GetObjectItemCaseSensitive(o, key);
+	if (!j)
+		return NULL;
+	if (!cJSON_IsString(j)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "%s: %s must be a string", msg, key);
+		*ok = false;
+		return NULL;
+	}
+	return j->valuestring;
+}
+
+static int begin_utterance(struct vm_session *s, void *producer, double rate, enum encoding enc,
+			   double lookahead_s, int emo, int profile, bool asap, int64_t now);
+static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples);
+
+static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
+{
+	if (s->local) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "start: session %s is fed by the capture device",
+		       s->id);
+		return;
+	}
+	if (s->state != IDLE && s->producer && s->producer != conn) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER,
+		       "start: session %s already has a producer", s->id);
+		return;
+	}
+	const struct vm_model *m = s->cfg.model;
+	double rate = -1, channels = 1, lookahead_ms = s->cfg.lookahead_s * 1e3;
+	const cJSON *jr = cJSON_GetObjectItemCaseSensitive(o, "sample_rate");
+	if (!cJSON_IsNumber(jr)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: sample_rate (Hz) is required");
+		return;
+	}
+	rate = jr->valuedouble;
+	if (!(rate >= 8000 && rate <= 48000) || rate != floor(rate)) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED,
+		       "start: sample_rate %g Hz is not supported (8000-48000)", rate);
+		return;
+	}
+	bool ok = true;
+	const char *enc = field_string(s, conn, o, "start", "encoding", &ok);
+	if (!ok)
+		return;
+	if (!enc || (strcmp(enc, "s16le") && strcmp(enc, "f32le"))) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: encoding must be \"s16le\" or \"f32le\"");
+		return;
+	}
+	if (!field_number(s, conn, o, "channels", 0, 64, &channels))
+		return;
+	if (channels != 1) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: only mono audio (channels 1)");
+		return;
+	}
+	if (!field_number(s, conn, o, "lookahead_ms", 0, 2000, &lookahead_ms))
+		return;
+	const char *voice = field_string(s, conn, o, "start", "voice", &ok);
+	const char *emotion = field_string(s, conn, o, "start", "emotion", &ok);
+	const char *pacing = field_string(s, conn, o, "start", "pacing", &ok);
+	const char *output = field_string(s, conn, o, "start", "output", &ok);
+	if (!ok)
+		return;
+	int profile = m->default_profile, emo = m->default_emotion;
+	if (voice && vm_model_profile(m, voice, &profile) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: no voice profile '%.40s' (auto, male, "
+						  "female, ...)", voice);
+		return;
+	}
+	if (emotion && (emo = vm_model_emotion(m, emotion)) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: no emotion '%.40s'", emotion);
+		return;
+	}
+	if (pacing && strcmp(pacing, "realtime") && strcmp(pacing, "asap")) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: pacing must be \"realtime\" or \"asap\"");
+		return;
+	}
+	if (output && strcmp(output, "visemes")) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: output '%.40s' is not supported "
+						    "(visemes)", output);
+		return;
+	}
+	const cJSON *jframes = cJSON_GetObjectItemCaseSensitive(o, "frames");
+	if (jframes && !cJSON_IsBool(jframes)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: frames must be true or false");
+		return;
+	}
+
+	if (s->state != IDLE) /* the producer starts over */
+		finish_utterance(s, "restart");
+	const cJSON *jf = cJSON_GetObjectItemCaseSensitive(o, "frames");
+	if (begin_utterance(s, conn, rate, strcmp(enc, "s16le") ? F32LE : S16LE, lookahead_ms / 1e3,
+			    emo, profile, pacing && !strcmp(pacing, "asap"), now) < 0) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: out of memory");
+		return;
+	}
+	for (size_t i = 0; i < s->n_cons; i++)
+		if (s->cons[i].conn == conn)
+			s->cons[i].frames = !(jf && cJSON_IsFalse(jf));
+	for (size_t i = 0; i < s->n_cons; i++)
+		send_ready(s, s->cons[i].conn);
+}
+
+static int begin_utterance(struct vm_session *s, void *producer, double rate, enum encoding enc,
+			   double lookahead_s, int emo, int profile, bool asap, int64_t now)
+{
+	const struct vm_model *m = s->cfg.model;
+	/* The analyser is kept across utterances of the same rate. */
+	if (!s->a || s->rate != rate) {
+		vm_analyser_free(s->a);
+		s->a = NULL;
+		struct vm_analyser_config ac;
+		vm_analyser_config_init(&ac, rate);
+		ac.history_s = m->auto_window_s + 2.0;
+		s->rate = 0;
+		if (vm_analyser_new(&ac, &s->a) < 0)
+			return -ENOMEM;
+	} else {
+		vm_analyser_reset(s->a);
+	}
+	vm_scheduler_free(s->sch);
+	s->sch = NULL;
+	struct vm_scheduler_config sc;
+	vm_scheduler_config_init(&sc, m);
+	sc.lookahead_s = lookahead_s;
+	sc.emotion = emo;
+	sc.profile = profile;
+	sc.max_events = s->cfg.max_events;
+	if (vm_scheduler_new(&sc, s->a, &s->sch) < 0)
+		return -ENOMEM;
+	s->sch_model = m;
+	s->rate = rate;
+	s->enc = enc;
+	s->lookahead = lookahead_s;
+	s->asap = asap;
+	s->samples = 0;
+	s->have_t0 = false;
+	s->next_k = s->frames = 0;
+	s->carry_len = 0;
+	s->last_input_ns = now;
+	s->producer = producer;
+	s->state = RUNNING;
+	s->end_reason = "end";
+	return 0;
+}
+
+int vm_session_start_local(struct vm_session *s, double rate, int64_t now)
+{
+	const struct vm_model *m = s->cfg.model;
+	if (s->state != IDLE)
+		finish_utterance(s, "restart");
+	s->local = true;
+	if (begin_utterance(s, NULL, rate, F32LE, s->cfg.lookahead_s, m->default_emotion,
+			    m->default_profile, false, now) < 0)
+		return -ENOMEM;
+	for (size_t i = 0; i < s->n_cons; i++)
+		send_ready(s, s->cons[i].conn);
+	return 0;
+}
+
+void vm_session_local_audio(struct vm_session *s, const float *x, size_t n, int64_t now)
+{
+	if (!s->local || s->state != RUNNING || n == 0)
+		return;
+	if (!s->have_t0) {
+		s->have_t0 = true;
+		s->t0_ns = now;
+	}
+	s->last_input_ns = now;
+	push_samples(s, (const uint8_t *)x, n);
+}
+
+void vm_session_end_local(struct vm_session *s, const char *reason)
+{
+	if (s->local)
+		end_audio(s, reason);
+}
+
+static enum vm_error_code map_event_error(enum vm_event_error e)
+{
+	switch (e) {
+	case VM_EVENT_OVERLAP:
+		return VM_ERR_OVERLAP;
+	case VM_EVENT_TOO_LATE:
+		return VM_ERR_TOO_LATE;
+	case VM_EVENT_TOO_EARLY:
+		return VM_ERR_TOO_EARLY;
+	case VM_EVENT_QUEUE_FULL:
+		return VM_ERR_QUEUE_FULL;
+	default:
+		return VM_ERR_BAD_TIME;
+	}
+}
+
+static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o)
+{
+	if (!is_producer(s, conn, "phonemes"))
+		return;
+	s->last_input_ns = log_now;
+	enum vm_alphabet alpha = VM_ALPHA_SAMPA;
+	bool ok = true;
+	const char *an = field_string(s, conn, o, "phonemes", "alphabet", &ok);
+	if (!ok)
+		return;
+	if (an && vm_alphabet_from_name(an, &alpha) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD,
+		       "phonemes: alphabet '%.40s' is not sampa, xsampa, arpabet, ipa or espeak", an);
+		return;
+	}
+	const cJSON *items = cJSON_GetObjectItemCaseSensitive(o, "items"), *it;
+	if (!cJSON_IsArray(items)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: items must be an array of "
+						  "{\"p\", \"start\", \"end\"}");
+		return;
+	}
+	int i = 0, errors = 0;
+	cJSON_ArrayForEach(it, items)
+	{
+		const cJSON *p = cJSON_GetObjectItemCaseSensitive(it, "p");
+		const cJSON *st = cJSON_GetObjectItemCaseSensitive(it, "start");
+		const cJSON *en = cJSON_GetObjectItemCaseSensitive(it, "end");
+		enum vm_error_code code = VM_ERR_COUNT;
+		char why[160] = "";
+		if (!cJSON_IsObject(it) || !cJSON_IsString(p)) {
+			code = VM_ERR_BAD_FIELD;
+			snprintf(why, sizeof why, "p must be a string");
+		} else if (!cJSON_IsNumber(st) || !cJSON_IsNumber(en)) {
+			code = VM_ERR_BAD_TIME;
+			snprintf(why, sizeof why, "start and end must be numbers (seconds)");
+		} else {
+			enum vm_phone_class nearest = VM_PC_SILENCE;
+			vm_phone ph = vm_phone_decode(alpha, p->valuestring, &nearest);
+			enum vm_event_error e = vm_scheduler_add(s->sch, ph, nearest, st->valuedouble,
+								 en->valuedouble, NULL);
+			if (e != VM_EVENT_OK) {
+				code = map_event_error(e);
+				snprintf(why, sizeof why, "%s", vm_event_error_text(e));
+			} else if (ph == VM_PHONE_UNKNOWN) {
+				code = VM_ERR_UNKNOWN_PHONEME;
+				snprintf(why, sizeof why, "unknown %s phoneme '%.32s', used as %s",
+					 vm_alphabet_name(alpha), p->valuestring,
+					 vm_phone_class_name(nearest));
+			}
+		}
+		if (code != VM_ERR_COUNT) {
+			if (errors++ < MAX_ITEM_ERRORS)
+				errorf(s, conn, code, "phonemes item %d: %s", i, why);
+			else
+				vm_metrics.rejected[code]++;
+		}
+		i++;
+	}
+	if (errors > MAX_ITEM_ERRORS)
+		errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: %d more items refused",
+		       errors - MAX_ITEM_ERRORS);
+}
+
+static void on_emotion(struct vm_session *s, void *conn, const cJSON *o)
+{
+	if (!is_producer(s, conn, "emotion"))
+		return;
+	s->last_input_ns = log_now;
+	bool ok = true;
+	const char *name = field_string(s, conn, o, "emotion", "emotion", &ok);
+	if (!ok)
+		return;
+	int e = name ? vm_model_emotion(s->sch_model, name) : -1;
+	if (e < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "emotion: no emotion '%.40s'", name ? name : "");
+		return;
+	}
+	double at = (double)s->next_k / s->cfg.fps + s->lookahead;
+	const cJSON *ja = cJSON_GetObjectItemCaseSensitive(o, "at");
+	if (ja && (!cJSON_IsNumber(ja) || !(ja->valuedouble >= 0 && ja->valuedouble < 1e7))) {
+		errorf(s, conn, VM_ERR_BAD_TIME, "emotion: at must be a media time >= 0 s");
+		return;
+	}
+	if (ja)
+		at = ja->valuedouble;
+	if (vm_scheduler_set_emotion(s->sch, at, e) < 0)
+		errorf(s, conn, VM_ERR_QUEUE_FULL, "emotion: too many emotion changes pending");
+}
+
+void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t len, int64_t now)
+{
+	log_now = now;
+	cJSON *o = cJSON_ParseWithLength(msg, len);
+	if (!cJSON_IsObject(o)) {
+		errorf(s, conn, VM_ERR_BAD_JSON, "not a JSON object");
+		cJSON_Delete(o);
+		return;
+	}
+	const cJSON *t = cJSON_GetObjectItemCaseSensitive(o, "type");
+	const char *type = cJSON_IsString(t) ? t->valuestring : NULL;
+	if (!type)
+		errorf(s, conn, VM_ERR_UNKNOWN_TYPE, "a message needs a \"type\"");
+	else if (!strcmp(type, "start"))
+		on_start(s, conn, o, now);
+	else if (!strcmp(type, "phonemes"))
+		on_phonemes(s, conn, o);
+	else if (!strcmp(type, "emotion"))
+		on_emotion(s, conn, o);
+	else if (!strcmp(type, "end")) {
+		if (is_producer(s, conn, "end")) {
+			end_audio(s, "end");
+			pump(s);
+		}
+	} else
+		errorf(s, conn, VM_ERR_UNKNOWN_TYPE, "unknown message type '%.40s'", type);
+	cJSON_Delete(o);
+}
+
+static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
+{
+	size_t width = s->enc == S16LE ? 2 : 4;
+	while (n_samples) {
+		size_t k = n_samples < AUDIO_CHUNK ? n_samples : AUDIO_CHUNK;
+		/* little-endian host (x86, arm): the bytes are the samples */
+		if (s->enc == S16LE) {
+			memcpy(s->conv.s16, p, k * width);
+			vm_analyser_push_s16(s->a, s->conv.s16, k);
+		} else {
+			memcpy(s->conv.f32, p, k * width);
+			for (size_t i = 0; i < k; i++)
+				if (!isfinite(s->conv.f32[i]))
+					s->conv.f32[i] = 0.0f; /* NaN/Inf would poison the track */
+			vm_analyser_push_f32(s->a, s->conv.f32, k);
+		}
+		s->samples += k;
+		p += k * width;
+		n_samples -= k;
+	}
+}
+
+void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t len, bool first,
+		      bool last, int64_t now)
+{
+	log_now = now;
+	if (first) {
+		s->audio_refused = !is_producer(s, conn, "audio");
+		s->carry_len = 0;
+	}
+	if (s->audio_refused)
+		return;
+	s->last_input_ns = now;
+	if (!s->have_t0 && len > 0) {
+		s->have_t0 = true;
+		s->t0_ns = now;
+	}
+	size_t width = s->enc == S16LE ? 2 : 4;
+	const uint8_t *p = data;
+	/* complete a sample split across fragments */
+	while (s->carry_len && len) {
+		s->carry[s->carry_len++] = *p++;
+		len--;
+		if (s->carry_len == width) {
+			push_samples(s, s->carry, 1);
+			s->carry_len = 0;
+		}
+	}
+	size_t whole = len / width;
+	push_samples(s, p, whole);
+	p += whole * width;
+	len -= whole * width;
+	memcpy(s->carry + s->carry_len, p, len);
+	s->carry_len += len;
+	if (last && s->carry_len) {
+		errorf(s, conn, VM_ERR_ODD_LENGTH,
+		       "audio: %zu trailing bytes are not a whole %s sample; dropped", s->carry_len,
+		       s->enc == S16LE ? "s16le" : "f32le");
+		s->carry_len = 0;
+	}
+	if (s->asap)
+		pump(s);
+}

@@ -43,3 +43,9 @@ int vm_cli_int(const char *cmd, const char *opt, const char *text, int *out)
 	*out = (int)v;
 	return 0;
 }
+
+int vm_cli_usage(const char *usage, bool asked)
+{
+	fputs(usage, asked ? stdout : stderr);
+	return asked ? 0 : 2;
+}

@@ -54,11 +54,9 @@ int vm_cmd_analyse(int argc, char **argv)
 			output = optarg;
 			break;
 		case 'h':
-			fputs(usage, stdout);
-			return 0;
+			return vm_cli_usage(usage, true);
 		default:
-			fputs(usage, stderr);
-			return 2;
+			return vm_cli_usage(usage, false);
 		}
 	}
 	if (optind != argc - 1) {

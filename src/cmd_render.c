@@ -142,11 +142,9 @@ int vm_cmd_render(int argc, char **argv)
 			quiet = true;
 			break;
 		case 'h':
-			fputs(usage, stdout);
-			return 0;
+			return vm_cli_usage(usage, true);
 		default:
-			fputs(usage, stderr);
-			return 2;
+			return vm_cli_usage(usage, false);
 		}
 	}
 	if (optind != argc - 2) {

@@ -100,11 +100,9 @@ int vm_cmd_say(int argc, char **argv)
 			dir = optarg;
 			break;
 		case 'h':
-			fputs(usage, stdout);
-			return 0;
+			return vm_cli_usage(usage, true);
 		default:
-			fputs(usage, stderr);
-			return 2;
+			return vm_cli_usage(usage, false);
 		}
 		if (target) {
 			if (vm_cli_int("say", name, optarg, target) < 0)

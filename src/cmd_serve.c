@@ -94,11 +94,9 @@ int vm_cmd_serve(int argc, char **argv)
 			o.capture_device = optarg;
 			break;
 		case 'h':
-			fputs(usage, stdout);
-			return 0;
+			return vm_cli_usage(usage, true);
 		default:
-			fputs(usage, stderr);
-			return 2;
+			return vm_cli_usage(usage, false);
 		}
 	}
 	if (optind != argc) {

@@ -95,6 +95,18 @@ static void *xcalloc(size_t n, size_t size, int *failed)
 	return p;
 }
 
+/* p->ac = autocorrelation of p->frame, through the power spectrum. */
+static void autocorrelate(struct vm_pitch *p)
+{
+	fftwf_execute(p->fwd);
+	for (int i = 0; i <= p->nfft / 2; i++) {
+		float re = p->spec[i][0], im = p->spec[i][1];
+		p->spec[i][0] = re * re + im * im;
+		p->spec[i][1] = 0.0f;
+	}
+	fftwf_execute(p->inv);
+}
+
 struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 {
 	struct vm_pitch *p = calloc(1, sizeof *p);
@@ -201,13 +213,7 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 		p->window[i] = (float)(0.5 - 0.5 * cos((i + 1) * 2.0 * M_PI / (p->N + 1)));
 	for (int i = 0; i < p->nfft; i++)
 		p->frame[i] = i < p->N ? p->window[i] : 0.0f;
-	fftwf_execute(p->fwd);
-	for (int i = 0; i <= p->nfft / 2; i++) {
-		float re = p->spec[i][0], im = p->spec[i][1];
-		p->spec[i][0] = re * re + im * im;
-		p->spec[i][1] = 0.0f;
-	}
-	fftwf_execute(p->inv);
+	autocorrelate(p);
 	for (int i = 0; i <= p->ixmax; i++)
 		p->window_r[i] = p->ac[i] / p->ac[0];
 
@@ -381,13 +387,7 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 		return;
 	}
 
-	fftwf_execute(p->fwd);
-	for (int i = 0; i <= p->nfft / 2; i++) {
-		float re = p->spec[i][0], im = p->spec[i][1];
-		p->spec[i][0] = re * re + im * im;
-		p->spec[i][1] = 0.0f;
-	}
-	fftwf_execute(p->inv);
+	autocorrelate(p);
 	float *r = sl->r;
 	r[0] = 1.0f;
 	for (int i = 1; i <= p->ixmax; i++)

@@ -26,3 +26,6 @@ inc = include_directories('include', 'src')
 subdir('src')
 subdir('tests')
 subdir('bench')
+
+install_data('config/visemed.json', 'config/model.json',
+  install_dir: get_option('sysconfdir') / 'visemed')

@@ -45,12 +45,18 @@ if espeak_dep.found()
   program_args += '-DVM_HAVE_ESPEAK=1'
 endif
 
+# Sessions and the protocol: the daemon's logic, without transport, so that
+# tests drive it directly.
+libsession = static_library('visemed-session',
+  files('session.c', 'protocol.c', 'metrics.c'),
+  include_directories: inc, dependencies: [core_dep, cjson_dep])
+session_dep = declare_dependency(link_with: libsession, dependencies: [core_dep, cjson_dep])
+
 # The daemon: the only code that includes libwebsockets.h and portaudio.h.
 if lws_dep.found()
-  daemon_sources = files('session.c', 'protocol.c', 'metrics.c', 'server.c', 'notify.c',
-                         'cmd_serve.c')
+  daemon_sources = files('server.c', 'notify.c', 'cmd_serve.c')
   daemon_args = ['-DVM_HAVE_DAEMON=1']
-  daemon_deps = [core_dep, lws_dep, cjson_dep]
+  daemon_deps = [session_dep, lws_dep]
   if portaudio_dep.found()
     daemon_sources += files('capture.c')
     daemon_args += '-DVM_HAVE_PORTAUDIO=1'

@@ -29,3 +29,9 @@ test('model',
 
 test('cli-render', python, args: [files('test_cli_render.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+
+test('session',
+  executable('test-session', 'test_session.c',
+    dependencies: [session_dep, cmocka_dep, threads_dep],
+    link_with: alloc_count, link_args: wrap_args),
+  protocol: 'tap', env: tap_env, timeout: 120)

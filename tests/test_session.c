@@ -552,6 +552,7 @@ static void test_producer_leaves_and_idle(void **state)
 	vm_session_free(s);
 	fake_clear(&p);
 	fake_clear(&q);
+	fake_clear(&w);
 }
 
 static void test_capture_session(void **state)

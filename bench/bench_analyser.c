@@ -46,6 +46,9 @@
 
 #include "visemed/analyser.h"
 
+#define BENCH_NAME "bench-analyser"
+#include "bench_common.h"
+
 /* Set by bench/meson.build. */
 #ifndef BENCH_BUILD
 #define BENCH_BUILD "unknown build"
@@ -57,160 +60,7 @@
 #define MAX_RATES 8
 #define MAX_TRIALS 15
 
-struct audio {
-	char name[64];
-	double rate;
-	float *x;
-	size_t n;
-};
-
 static volatile double sink; /* keeps the results alive */
-
-static double cpu_now(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static void *xmalloc(size_t n)
-{
-	void *p = malloc(n ? n : 1);
-	if (!p) {
-		fprintf(stderr, "bench-analyser: out of memory\n");
-		exit(1);
-	}
-	return p;
-}
-
-/* ---- deterministic noise ---- */
-
-static uint64_t rng_state = 0x9e3779b97f4a7c15ull;
-
-static double urand(void)
-{
-	rng_state ^= rng_state << 13;
-	rng_state ^= rng_state >> 7;
-	rng_state ^= rng_state << 17;
-	return (double)(rng_state >> 11) * (1.0 / 9007199254740992.0);
-}
-
-static double grand(void)
-{
-	double u = urand(), v = urand();
-	if (u < 1e-300)
-		u = 1e-300;
-	return sqrt(-2.0 * log(u)) * cos(2.0 * M_PI * v);
-}
-
-/* ---- built-in material ---- */
-
-/* Gain of a harmonic at f through three formant resonances. */
-static double formant_gain(double f, const double *fmt)
-{
-	double g = 0.0;
-	for (int i = 0; i < 3; i++) {
-		double bw = 60.0 + 0.06 * fmt[i];
-		double d = (f - fmt[i]) / bw;
-		g += 1.0 / (1.0 + d * d) / (double)(i + 1);
-	}
-	return g + 0.02;
-}
-
-/* A speech-like signal: syllables of a harmonic source (spectral tilt 1/k,
- * F0 gliding between f0_lo and f0_hi, slow jitter) shaped by changing
- * formants, separated by fricative noise and pauses, over a -60 dB noise
- * floor.  Peak around -6 dBFS. */
-static void synth_speech(struct audio *a, const char *name, double rate, double dur,
-			 double f0_lo, double f0_hi, uint64_t seed)
-{
-	static const double vowels[5][3] = {
-		{730, 1090, 2440}, {270, 2290, 3010}, {300, 870, 2240},
-		{530, 1840, 2480}, {570, 840, 2410},
-	};
-	rng_state = seed;
-	snprintf(a->name, sizeof a->name, "%s", name);
-	a->rate = rate;
-	a->n = (size_t)(dur * rate);
-	a->x = xmalloc(a->n * sizeof *a->x);
-	double phase = 0.0, t_seg = 0.0, seg_len = 0.0, f0a = f0_lo, f0b = f0_hi;
-	int kind = 2, vowel = 0; /* 0 voiced, 1 fricative, 2 pause */
-	double lp = 0.0;
-	for (size_t i = 0; i < a->n; i++) {
-		double t = (double)i / rate;
-		if (t >= t_seg + seg_len) {
-			t_seg = t;
-			double u = urand();
-			kind = kind == 0 ? (u < 0.5 ? 1 : 2) : 0;
-			seg_len = kind == 0 ? 0.15 + 0.2 * urand() : kind == 1 ? 0.05 + 0.08 * urand()
-									     : 0.04 + 0.15 * urand();
-			vowel = (int)(urand() * 5.0) % 5;
-			f0a = f0_lo + (f0_hi - f0_lo) * urand();
-			f0b = f0_lo + (f0_hi - f0_lo) * urand();
-		}
-		double s = (t - t_seg) / seg_len;
-		double env = sin(M_PI * s);
-		double y = 0.0;
-		if (kind == 0) {
-			double f0 = f0a + (f0b - f0a) * s;
-			f0 *= 1.0 + 0.005 * sin(2.0 * M_PI * 5.5 * t);
-			phase += 2.0 * M_PI * f0 / rate;
-			if (phase > 2.0 * M_PI * 1000.0)
-				phase -= 2.0 * M_PI * 1000.0;
-			const double *fmt = vowels[vowel];
-			for (int k = 1; k * f0 < 0.45 * rate && k * f0 < 5000.0; k++)
-				y += formant_gain(k * f0, fmt) / k * sin(k * phase);
-			y *= 0.35 * env;
-		} else if (kind == 1) {
-			double w = grand();
-			double hp = w - lp; /* crude high-pass: hiss */
-			lp = 0.7 * lp + 0.3 * w;
-			y = 0.05 * env * hp;
-		}
-		y += 0.001 * grand();
-		a->x[i] = (float)y;
-	}
-}
-
-/* ---- input files ---- */
-
-static int read_wav(const char *path, struct audio *a)
-{
-	SF_INFO info = {0};
-	SNDFILE *f = sf_open(path, SFM_READ, &info);
-	if (!f) {
-		fprintf(stderr, "bench-analyser: %s: %s\n", path, sf_strerror(NULL));
-		return -1;
-	}
-	if (info.frames <= 0 || info.channels < 1) {
-		fprintf(stderr, "bench-analyser: %s: empty\n", path);
-		sf_close(f);
-		return -1;
-	}
-	size_t n = (size_t)info.frames, ch = (size_t)info.channels;
-	float *inter = xmalloc(n * ch * sizeof *inter);
-	sf_count_t got = sf_readf_float(f, inter, info.frames);
-	sf_close(f);
-	if (got <= 0) {
-		fprintf(stderr, "bench-analyser: %s: read failed\n", path);
-		free(inter);
-		return -1;
-	}
-	n = (size_t)got;
-	a->x = xmalloc(n * sizeof *a->x);
-	for (size_t i = 0; i < n; i++) {
-		double s = 0.0;
-		for (size_t c = 0; c < ch; c++)
-			s += inter[i * ch + c];
-		a->x[i] = (float)(s / (double)ch);
-	}
-	free(inter);
-	a->n = n;
-	a->rate = info.samplerate;
-	const char *base = strrchr(path, '/');
-	snprintf(a->name, sizeof a->name, "%s", base ? base + 1 : path);
-	return 0;
-}
 
 static double bessel_i0(double x)
 {
@@ -373,12 +223,6 @@ static double measure(struct ctx *c, enum which w, double min_cpu)
 		t = cpu_now() - t0;
 	} while (t < min_cpu);
 	return dur * (double)reps / t;
-}
-
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
 }
 
 struct stat {

@@ -1,11 +1,12 @@
 # Benchmarks: built, never installed, not tests.  See docs/BENCHMARKS.md.
 
+bench_build = 'buildtype @0@, -O@1@, @2@ @3@'.format(get_option('buildtype'),
+  get_option('optimization'), cc.get_id(), cc.version())
+
 # bench-analyser: seconds of audio analysed per CPU second, ours against
 # aubio's yinfft pitch, at 16 and 48 kHz.  Skipped without libaubio.
 aubio_dep = dependency('aubio', required: false)
 if aubio_dep.found()
-  bench_build = 'buildtype @0@, -O@1@, @2@ @3@'.format(get_option('buildtype'),
-    get_option('optimization'), cc.get_id(), cc.version())
   executable('bench-analyser', files('bench_analyser.c'),
     c_args: ['-DBENCH_BUILD="@0@"'.format(bench_build),
              '-DBENCH_AUBIO_VERSION="@0@"'.format(aubio_dep.version())],
@@ -15,3 +16,13 @@ if aubio_dep.found()
 else
   message('aubio not found: bench-analyser will not be built')
 endif
+
+# bench-render: the offline pipeline of `visemed render` per 60 s clip (in
+# process and as the program), and vm_scheduler_frame / frame encoding per
+# frame with 10 visemes active.
+executable('bench-render', files('bench_render.c'),
+  c_args: ['-DBENCH_BUILD="@0@"'.format(bench_build),
+           '-DBENCH_VISEMED="@0@"'.format(visemed.full_path())],
+  dependencies: [core_dep, sndfile_dep, cjson_dep, m_dep],
+  install: false,
+  build_by_default: true)

@@ -20,6 +20,7 @@
 #include "wavio.h"
 
 #define CHUNK 1024
+#define READ_BLOCK 16384
 
 void vm_render_opts_init(struct vm_render_opts *o, const struct vm_model *model, const char *cmd)
 {
@@ -255,7 +256,10 @@ int vm_render_files(const struct vm_render_opts *o, const char *wav_path,
 		write_ready(out, m, o);
 	}
 
-	float buf[CHUNK];
+	/* The file is read in large blocks (libsndfile does not buffer) and
+	 * handed to the analyser frame by frame. */
+	float block[READ_BLOCK];
+	size_t block_len = 0, block_pos = 0;
 	uint64_t pushed = 0, total = vm_wav_frames(wav);
 	bool finished = false, have_item = false, src_done = false;
 	struct vm_source_item it;
@@ -267,15 +271,21 @@ int vm_render_files(const struct vm_render_opts *o, const char *wav_path,
 		/* audio up to t + lookahead */
 		uint64_t want = (uint64_t)ceil((t + o->lookahead_s) * rate);
 		while (!finished && pushed < want) {
-			size_t n = want - pushed < CHUNK ? (size_t)(want - pushed) : CHUNK;
-			size_t got = pushed < total ? vm_wav_read(wav, buf, n) : 0;
-			if (got == 0) {
+			if (block_pos == block_len) {
+				block_len = pushed < total ? vm_wav_read(wav, block, READ_BLOCK) : 0;
+				block_pos = 0;
+			}
+			if (block_len == 0) {
 				vm_analyser_finish(a);
 				finished = true;
 				break;
 			}
-			vm_analyser_push_f32(a, buf, got);
-			pushed += got;
+			size_t n = block_len - block_pos;
+			if (n > want - pushed)
+				n = (size_t)(want - pushed);
+			vm_analyser_push_f32(a, block + block_pos, n);
+			block_pos += n;
+			pushed += n;
 		}
 		if (!finished && pushed >= total) {
 			vm_analyser_finish(a);

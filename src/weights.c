@@ -106,6 +106,8 @@ void vm_refstats_clear(struct vm_refstats *r)
 	r->f0_sum = r->db_sum = 0.0;
 	memset(r->f0_hist, 0, sizeof r->f0_hist);
 	memset(r->db_hist, 0, sizeof r->db_hist);
+	memset(r->f0_block, 0, sizeof r->f0_block);
+	memset(r->db_block, 0, sizeof r->db_block);
 }
 
 void vm_refstats_add(struct vm_refstats *r, const struct vm_track_frame *f)
@@ -113,8 +115,11 @@ void vm_refstats_add(struct vm_refstats *r, const struct vm_track_frame *f)
 	if (r->count == r->cap) {
 		float of = r->f0_hz[r->head], od = r->db[r->head];
 		if (of > 0.0f) {
-			r->f0_hist[f0_bin(of)]--;
-			r->db_hist[db_bin(od)]--;
+			int fb = f0_bin(of), dbb = db_bin(od);
+			r->f0_hist[fb]--;
+			r->db_hist[dbb]--;
+			r->f0_block[fb / 16]--;
+			r->db_block[dbb / 16]--;
 			r->f0_sum -= of;
 			r->db_sum -= od;
 			r->n_voiced--;
@@ -128,8 +133,11 @@ void vm_refstats_add(struct vm_refstats *r, const struct vm_track_frame *f)
 	r->db[at] = f->intensity_db;
 	r->count++;
 	if (fv > 0.0f) {
-		r->f0_hist[f0_bin(fv)]++;
-		r->db_hist[db_bin(f->intensity_db)]++;
+		int fb = f0_bin(fv), dbb = db_bin(f->intensity_db);
+		r->f0_hist[fb]++;
+		r->db_hist[dbb]++;
+		r->f0_block[fb / 16]++;
+		r->db_block[dbb / 16]++;
 		r->f0_sum += fv;
 		r->db_sum += f->intensity_db;
 		r->n_voiced++;
@@ -137,15 +145,22 @@ void vm_refstats_add(struct vm_refstats *r, const struct vm_track_frame *f)
 }
 
 /* Percentile from a histogram, interpolating inside the bin. */
-static double hist_pct(const unsigned *h, int bins, size_t n, double pct)
+static double hist_pct(const unsigned *h, const unsigned *blk, int bins, size_t n, double pct)
 {
 	double target = pct / 100.0 * (double)n, acc = 0.0;
-	for (int b = 0; b < bins; b++) {
-		if (!h[b])
+	for (int B = 0; B < bins / 16; B++) {
+		/* no bin of this block can reach the target: skip it whole */
+		if (acc + blk[B] < target) {
+			acc += blk[B];
 			continue;
-		if (acc + h[b] >= target)
-			return b + (target - acc) / h[b] - 0.5;
-		acc += h[b];
+		}
+		for (int b = 16 * B; b < 16 * B + 16; b++) {
+			if (!h[b])
+				continue;
+			if (acc + h[b] >= target)
+				return b + (target - acc) / h[b] - 0.5;
+			acc += h[b];
+		}
 	}
 	return bins - 1;
 }
@@ -168,16 +183,18 @@ void vm_refstats_range(const struct vm_refstats *r, double lo_pct, double hi_pct
 		alpha = 1.0;
 	double n = (double)r->n_voiced;
 	struct vm_ref_range mf = {
-		.min = f0_of_bin(hist_pct(r->f0_hist, VM_REFSTATS_F0_BINS, r->n_voiced, lo_pct)),
+		.min = f0_of_bin(hist_pct(r->f0_hist, r->f0_block, VM_REFSTATS_F0_BINS,
+					  r->n_voiced, lo_pct)),
 		.mean = r->f0_sum / n,
-		.max = f0_of_bin(hist_pct(r->f0_hist, VM_REFSTATS_F0_BINS, r->n_voiced, hi_pct)),
+		.max = f0_of_bin(hist_pct(r->f0_hist, r->f0_block, VM_REFSTATS_F0_BINS,
+					  r->n_voiced, hi_pct)),
 	};
 	struct vm_ref_range mi = {
-		.min = (hist_pct(r->db_hist, VM_REFSTATS_DB_BINS, r->n_voiced, lo_pct) + 0.5) *
-		       DB_STEP,
+		.min = (hist_pct(r->db_hist, r->db_block, VM_REFSTATS_DB_BINS, r->n_voiced,
+				 lo_pct) + 0.5) * DB_STEP,
 		.mean = r->db_sum / n,
-		.max = (hist_pct(r->db_hist, VM_REFSTATS_DB_BINS, r->n_voiced, hi_pct) + 0.5) *
-		       DB_STEP,
+		.max = (hist_pct(r->db_hist, r->db_block, VM_REFSTATS_DB_BINS, r->n_voiced,
+				 hi_pct) + 0.5) * DB_STEP,
 	};
 	f0->min = blend(f0->min, mf.min, alpha);
 	f0->mean = blend(f0->mean, mf.mean, alpha);

@@ -48,6 +48,9 @@ struct vm_refstats {
 	size_t n_voiced;
 	unsigned f0_hist[VM_REFSTATS_F0_BINS];
 	unsigned db_hist[VM_REFSTATS_DB_BINS];
+	/* sums of 16 bins, so that percentiles skip empty stretches */
+	unsigned f0_block[VM_REFSTATS_F0_BINS / 16];
+	unsigned db_block[VM_REFSTATS_DB_BINS / 16];
 	double f0_sum, db_sum;
 };
 

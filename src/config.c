@@ -88,7 +88,10 @@ cJSON *vm_config_parse_json(const char *text, size_t len, char *why, size_t why_
 	cJSON *root = cJSON_ParseWithOpts(copy, &end, 1);
 	if (!root) {
 		const char *at = end ? end : cJSON_GetErrorPtr();
-		snprintf(why, why_len, "invalid JSON near '%.20s'", at ? at : "");
+		if (at && *at)
+			snprintf(why, why_len, "invalid JSON near '%.20s'", at);
+		else
+			snprintf(why, why_len, "invalid JSON: it ends too early (unclosed { or [?)");
 	}
 	free(copy);
 	return root;

@@ -2,8 +2,10 @@
  * visibility rule that ties offline and live output together).
  *
  * Per frame at media time t:
- *   1. the "auto" reference statistics take in the analysis frames that have
- *      become visible (centre below the audio horizon);
+ *   1. phonemes whose audio has become complete get their final weight, in
+ *      the order they end, each against the "auto" reference as it stood at
+ *      its end; then the reference takes in the rest of the visible
+ *      analysis frames (centre below the audio horizon);
  *   2. every visible, undeleted event yields one instance (two for a
  *      diphthong: its first and second half), timed by co-articulation
  *      against its visible neighbours and weighted by the expressive model
@@ -331,24 +333,61 @@ static double weight_of(struct vm_scheduler *s, struct event *e, int half, int v
 	return W;
 }
 
-static void update_reference(struct vm_scheduler *s, double horizon)
+/* The "auto" reference takes in the analysis frames centred before `until`
+ * (it only moves forward). */
+static void advance_reference(struct vm_scheduler *s, double until)
 {
-	if (s->profile >= 0) {
-		s->f0_ref = s->m->profiles[s->profile].f0_hz;
-		s->db_ref = s->m->profiles[s->profile].intensity_db;
-		return;
-	}
 	size_t ready = vm_analyser_frames_ready(s->a);
 	struct vm_track_frame f;
-	while (s->ref_next < ready && vm_analyser_frame_time_s(s->a, s->ref_next) < horizon) {
+	while (s->ref_next < ready && vm_analyser_frame_time_s(s->a, s->ref_next) < until) {
 		if (vm_analyser_frame(s->a, s->ref_next, &f) == 0)
 			vm_refstats_add(&s->ref, &f);
 		s->ref_next++;
 	}
+}
+
+/* s->f0_ref and s->db_ref: the profile's, or the auto statistics so far. */
+static void current_reference(struct vm_scheduler *s)
+{
 	const struct vm_model *m = s->m;
+	if (s->profile >= 0) {
+		s->f0_ref = m->profiles[s->profile].f0_hz;
+		s->db_ref = m->profiles[s->profile].intensity_db;
+		return;
+	}
 	size_t min_voiced = (size_t)ceil(m->auto_min_voiced_s / s->dt);
 	vm_refstats_range(&s->ref, m->auto_lo_pct, m->auto_hi_pct, min_voiced,
 			  &m->profiles[m->auto_seed], &s->f0_ref, &s->db_ref);
+}
+
+/* Fixes the weight of every phoneme (half) whose audio has become complete,
+ * in the order they end, each against the reference as it stood at its
+ * end: so a weight does not depend on which frames happened to be
+ * evaluated (a missed tick), only on the input. */
+static void finalize_weights(struct vm_scheduler *s, double horizon, double audio_horizon)
+{
+	for (size_t i = 0; i < s->n && s->ev[i].start <= horizon; i++) {
+		struct event *e = &s->ev[i];
+		if (e->nvis == 0 || e->end > audio_horizon)
+			continue;
+		const struct vm_emotion *em = emotion_at(s, e->start);
+		if (vm_coart_deleted(em, e->phone, e->end - e->start))
+			continue;
+		double mid = e->nvis == 2 ? 0.5 * (e->start + e->end) : e->end;
+		for (int h = 0; h < e->nvis; h++) {
+			if (e->w_final[h])
+				continue;
+			double t0 = h == 0 ? e->start : mid, t1 = h == 0 ? mid : e->end;
+			if (s->profile < 0) {
+				advance_reference(s, t1);
+				current_reference(s);
+			}
+			weight_of(s, e, h, e->vis[h], t0, t1, audio_horizon, em);
+		}
+	}
+	if (s->profile < 0)
+		advance_reference(s, audio_horizon);
+	current_reference(s);
 }
 
 /* Drops events whose visemes are over, keeping one as the neighbour of the
@@ -375,7 +414,7 @@ int vm_scheduler_frame(struct vm_scheduler *s, double t, struct vm_frame_out *ou
 	const struct vm_model *m = s->m;
 	double horizon = t + s->lookahead;           /* events */
 	double audio_horizon = horizon - s->latency; /* analysis frames */
-	update_reference(s, audio_horizon);
+	finalize_weights(s, horizon, audio_horizon);
 	vm_coart_frame_begin(m, s->acc);
 
 	for (size_t i = 0; i < s->n && s->ev[i].start <= horizon; i++) {

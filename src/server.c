@@ -35,7 +35,7 @@
 #endif
 
 #define NS 1000000000LL
-#define CTRL_SLOTS 8
+#define CTRL_SLOTS 16
 #define CTRL_MAX 1024
 #define SHUTDOWN_GRACE_NS (NS * 9 / 10)
 #define CAPTURE_CHUNK 4096
@@ -617,6 +617,17 @@ static void reload(void)
 		vm_model_free(m);
 		return;
 	}
+	if (c.max_sessions > srv.cfg.max_sessions) {
+		struct vm_session **grown =
+			realloc(srv.sessions, (c.max_sessions + 1) * sizeof *srv.sessions);
+		if (!grown) {
+			fprintf(stderr, "visemed: reload failed (out of memory), keeping the running "
+					"settings\n");
+			vm_model_free(m);
+			return;
+		}
+		srv.sessions = grown;
+	}
 	srv.retired[srv.n_retired++] = srv.model;
 	srv.model = m;
 	snprintf(c.address, sizeof c.address, "%s", srv.cfg.address);
@@ -644,11 +655,10 @@ static int start_clock(void)
 	if (srv.timer_fd < 0)
 		return -1;
 	long period = (long)llround(1e9 / (srv.cfg.fps * 4.0));
-	struct timespec now;
-	clock_gettime(CLOCK_MONOTONIC, &now);
+	int64_t first = now_ns() + period; /* ticking before we say we are ready */
 	struct itimerspec its = {
 		.it_interval = {.tv_sec = 0, .tv_nsec = period},
-		.it_value = {.tv_sec = now.tv_sec + 1, .tv_nsec = 0},
+		.it_value = {.tv_sec = first / NS, .tv_nsec = first % NS},
 	};
 	if (timerfd_settime(srv.timer_fd, TFD_TIMER_ABSTIME, &its, NULL) < 0)
 		return -1;

@@ -502,9 +502,9 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: out of memory");
 		return;
 	}
+	/* every connection receives frames, but a producer that declines */
 	for (size_t i = 0; i < s->n_cons; i++)
-		if (s->cons[i].conn == conn)
-			s->cons[i].frames = !(jf && cJSON_IsFalse(jf));
+		s->cons[i].frames = s->cons[i].conn != conn || !(jf && cJSON_IsFalse(jf));
 	for (size_t i = 0; i < s->n_cons; i++)
 		send_ready(s, s->cons[i].conn);
 }
@@ -692,7 +692,15 @@ static void on_emotion(struct vm_session *s, void *conn, const cJSON *o)
 void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t len, int64_t now)
 {
 	log_now = now;
-	cJSON *o = cJSON_ParseWithLength(msg, len);
+	const char *end = NULL;
+	cJSON *o = cJSON_ParseWithLengthOpts(msg, len, &end, false);
+	/* nothing but blanks may follow the object */
+	while (o && end && end < msg + len && strchr(" \t\r\n", *end) && *end)
+		end++;
+	if (o && end && end < msg + len) {
+		cJSON_Delete(o);
+		o = NULL;
+	}
 	if (!cJSON_IsObject(o)) {
 		errorf(s, conn, VM_ERR_BAD_JSON, "not a JSON object");
 		cJSON_Delete(o);

@@ -35,3 +35,6 @@ test('session',
     dependencies: [session_dep, cmocka_dep, threads_dep],
     link_with: alloc_count, link_args: wrap_args),
   protocol: 'tap', env: tap_env, timeout: 120)
+
+test('serve', python, args: [files('test_serve.py')],
+  env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)

@@ -24,6 +24,7 @@ python = find_program('/usr/bin/python3', 'python3')
 inc = include_directories('include', 'src')
 
 subdir('src')
+subdir('systemd')
 subdir('tests')
 subdir('bench')
 

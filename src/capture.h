@@ -1,11 +1,12 @@
 /* visemed — live audio capture from a PortAudio input.
  *
- * PortAudio's callback runs on its own thread and only copies samples into a
- * lock-free SPSC ring (visemed/ring.h); everything else — opening, retrying,
- * draining — happens on the main thread in vm_capture_poll().  A missing
+ * PortAudio runs in a capture process of its own (src/capture.c says why):
+ * its callback only copies samples into a lock-free SPSC ring
+ * (visemed/ring.h), the process passes them on through a pipe, and the main
+ * thread reads that pipe without blocking in vm_capture_poll().  A missing
  * device, one that fails to open, or one that stops delivering is logged
- * once, closed, and retried every retry_s; the rest of the daemon never
- * waits for it.
+ * once and retried every retry_s; the rest of the daemon never waits for
+ * it.
  */
 #ifndef VISEMED_CAPTURE_H
 #define VISEMED_CAPTURE_H

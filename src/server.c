@@ -610,6 +610,10 @@ static void reload(void)
 	    strcmp(c.capture.device, srv.cfg.capture.device) ||
 	    c.capture.sample_rate != srv.cfg.capture.sample_rate)
 		fprintf(stderr, "visemed: reload: capture settings need a restart\n");
+	if (c.fps != srv.cfg.fps) {
+		fprintf(stderr, "visemed: reload: fps needs a restart\n");
+		c.fps = srv.cfg.fps;
+	}
 	if (c.max_clients_per_session != srv.cfg.max_clients_per_session)
 		fprintf(stderr, "visemed: reload: max_clients_per_session applies to new sessions\n");
 	if (srv.n_retired == (int)(sizeof srv.retired / sizeof *srv.retired)) {
@@ -637,7 +641,7 @@ static void reload(void)
 	struct vm_session_config sc = session_config();
 	for (size_t i = 0; i < srv.n_sessions; i++)
 		vm_session_set_config(srv.sessions[i], &sc);
-	fprintf(stderr, "visemed: reloaded: limits, log and fps now; the model and lookahead "
+	fprintf(stderr, "visemed: reloaded: limits and log now; the model and lookahead "
 			"from each session's next utterance\n");
 }
 

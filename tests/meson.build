@@ -38,3 +38,6 @@ test('session',
 
 test('serve', python, args: [files('test_serve.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+
+test('capture', python, args: [files('test_capture.py')],
+  env: cli_env, protocol: 'tap', depends: visemed, timeout: 240)

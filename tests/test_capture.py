@@ -606,9 +606,6 @@ def test_capture_device_missing_among_others():
 
 
 @needs_jack
-@known_bug("each capture retry runs Pa_Initialize and Pa_OpenStream on the main "
-           "thread, which stalls every session's pacing (0.3 s a retry with a JACK "
-           "server here); docs/OPERATIONS.md")
 def test_capture_retries_do_not_delay_sessions():
     d = Daemon(CAPTURE_ENV, f"--capture={BOGUS_DEVICE}", config={"capture": {"retry_s": 0.5}})
     try:
@@ -646,9 +643,6 @@ def test_capture_no_default_input():
 
 
 @needs_jack
-@known_bug("when the JACK server behind the device goes away the daemon aborts in "
-           "Pa_Terminate (PortAudio 19.6, pa_jack.c:820: Assertion `err == 0' failed); "
-           "docs/OPERATIONS.md")
 def test_capture_survives_the_sound_server_restarting():
     """The device goes away (its JACK server stops) and comes back."""
     d = Daemon(CAPTURE_ENV, "--capture", config={"capture": {"retry_s": 0.5}})

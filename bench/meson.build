@@ -26,3 +26,17 @@ executable('bench-render', files('bench_render.c'),
   dependencies: [core_dep, sndfile_dep, cjson_dep, m_dep],
   install: false,
   build_by_default: true)
+
+# loadgen: the daemon benchmark (issue 4): N WebSocket sessions against
+# `visemed serve`, each producer and consumer, frame timing at the client,
+# daemon CPU / memory / metrics; bench/run_load.sh drives it.
+# libmalloc_count.so: an LD_PRELOAD allocation counter for the daemon.
+if lws_dep.found()
+  executable('loadgen', files('loadgen.c'),
+    dependencies: [lws_dep, threads_dep, m_dep],
+    install: false,
+    build_by_default: true)
+endif
+shared_library('malloc_count', files('malloc_count.c'),
+  install: false,
+  build_by_default: true)

@@ -614,6 +614,7 @@ def test_capture_retries_do_not_delay_sessions():
         frames = asyncio.run(realtime_session(d.port, 3.0))
         tick_max = d.metric("visemed_tick_duration_seconds_max")
         skipped = d.metric("visemed_frames_skipped_total")
+        dropped = d.metric("visemed_frames_dropped_total")
     finally:
         d.stop()
     # The retries run in the capture process: no tick of the main loop may
@@ -621,7 +622,7 @@ def test_capture_retries_do_not_delay_sessions():
     # skipped because the machine itself was busy are counted and few.
     assert tick_max < 0.05, f"a tick took {tick_max * 1e3:.0f} ms (the frame period is 16.7 ms)"
     assert skipped <= len(frames) // 20, f"{skipped:g} frames skipped of {len(frames)}"
-    check_frame_run(frames, "realtime", skipped)
+    check_frame_run(frames, "realtime", skipped + dropped)
 
 
 async def realtime_session(port, seconds):

@@ -13,8 +13,8 @@ builds one (docs/OPERATIONS.md, "Capture without a sound card"):
 The daemon then records real speech at real speed from the ALSA default
 device, exactly as from a microphone.  A second environment (an ALSA
 configuration with no usable default, no JACK server) is a machine without
-any input.  Known bugs of the daemon are TAP TODO tests (expected failures).  If jackd cannot run here, the tests that need it are
-reported as skipped with jackd's own words, never as passed.
+any input.  If jackd cannot run here, the tests that need it are reported
+as skipped with jackd's own words, never as passed.
 """
 import asyncio
 import atexit
@@ -380,33 +380,6 @@ def check_frame_run(frames, what, missed_allowed=0):
 
 # ---- tests ----
 
-# Known bugs of the daemon are TAP TODO tests: "not ok N - name # TODO why"
-# is an expected failure (meson: EXPECTEDFAIL), and once the bug is fixed
-# "ok N - name # TODO why" is an unexpected pass (meson: UNEXPECTEDPASS, a
-# failure) that asks for the mark to go.  tap.run exits 1 on any "not ok":
-# the exit status is made 0 again when every failure was such a TODO.
-_unexpected_failures = []
-
-
-def tracked(fn, todo=None):
-    def run():
-        try:
-            fn()
-        except Exception:
-            if not todo:
-                _unexpected_failures.append(fn.__name__)
-            raise
-    run.__name__ = fn.__name__ + (f" # TODO known bug: {todo}" if todo else "")
-    return run
-
-
-def known_bug(why):
-    def mark(fn):
-        fn.todo = why
-        return fn
-    return mark
-
-
 def needs_jack(fn):
     if not JACK_PROBLEM:
         return fn
@@ -735,10 +708,6 @@ if __name__ == "__main__":
         test_capture_survives_the_sound_server_restarting,
     ]
     try:
-        tap.run([tracked(t, getattr(t, "todo", None)) for t in tests])
-    except SystemExit as e:
-        if e.code == 1 and not _unexpected_failures:
-            sys.exit(0)  # only the known bugs failed
-        raise
+        tap.run(tests)
     finally:
         stop_jackd()

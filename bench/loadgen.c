@@ -3,8 +3,10 @@
  *   loadgen --port P [-n SESSIONS] [--pid DAEMON_PID] [--mode stream|upfront]
  *           [--duration S] [--warmup S] [--stagger S] [--malloc-file FILE] ...
  *
- * One libwebsockets client context, one connection per session; each
- * connection is both the producer and a consumer of /v1/sessions/load-<i>.
+ * One libwebsockets client context (on libev, i.e. epoll, by default: lws's
+ * own poll() loop costs O(N) per wakeup and would make the client the
+ * bottleneck), one connection per session; each connection is both the
+ * producer and a consumer of /v1/sessions/load-<i>.
  * Session i connects at stagger * i / N.  On connecting it sends `start`
  * (16 kHz s16le, realtime pacing, lookahead 120 ms), then:
  *
@@ -23,8 +25,11 @@
  * The phonemes cycle through SAMPA "h @ l @U w 3: l d" with durations of
  * 50-150 ms (a fixed pseudo-random sequence), back to back.
  *
- * Every frame received is timed (CLOCK_MONOTONIC, when its callback runs)
- * and checked (seq consecutive, t = seq / 60).  After the last session has
+ * Every frame received is timed twice: when its callback runs
+ * (CLOCK_MONOTONIC, the client's view) and by the kernel's receive timestamp
+ * of the data (SO_TIMESTAMPNS, "wire": when the daemon's send reached this
+ * machine's stack, without the client's own scheduling delay), and checked
+ * (seq consecutive, t = seq / 60).  After the last session has
  * started and --warmup seconds have passed, a window of --duration seconds is
  * measured:
  *
@@ -34,7 +39,8 @@
  *              the ideal send time of the frame on this client's clock;
  *   gaps       missing seq numbers per session (skipped or dropped frames);
  *   daemon     (--pid) CPU from /proc/PID/stat (utime + stime) and
- *              /proc/PID/schedstat as % of one core, VmRSS from
+ *              /proc/PID/schedstat as % of one core, the busy time of every
+ *              CPU from /proc/stat (what other processes took), VmRSS from
  *              /proc/PID/status before the first connection and at the
  *              start and end of the window (per session = growth / N);
  *   /metrics   ticks, ticks_late, frames_skipped / dropped, tick duration,
@@ -47,7 +53,8 @@
  * The HTTP fetches, /proc reads and allocation snapshots run in a second
  * thread that sleeps until the window's edges, so the event loop is never
  * blocked; frames are recorded from 0.5 s after the window opens.  The last
- * line of output, "RESULT key=value ...", is for bench/run_load.sh.
+ * line of output, "RESULT key=value ...", is for bench/run_load.sh; --dump
+ * writes every frame of the window for closer looks.
  */
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE

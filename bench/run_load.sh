@@ -23,8 +23,12 @@
 #   --quiet S         before each run, wait up to S seconds for the machine to
 #                     be idle (all CPUs together busy < 10 % of one core over
 #                     2 s; the machine may be shared); default 0
-#   --nice N          run both at niceness N (e.g. -20: other processes on
-#                     their cores get little of them)
+#   --nice N          run both at niceness N.  With autogroup scheduling
+#                     (/proc/sys/kernel/sched_autogroup_enabled = 1) a
+#                     niceness only ranks processes of one session: add
+#   --group-nice N    set the niceness of this session's autogroup
+#                     (/proc/self/autogroup) for the runs, so that other
+#                     sessions' processes on the same cores get little of them
 #   --rt              run both under SCHED_FIFO (chrt -f 10), as a real-time
 #                     daemon would be deployed; note that the kernel's RT
 #                     throttling (sched_rt_runtime_us, 95 %) stops a task that
@@ -46,6 +50,7 @@ trace=0
 perf_s=0
 quiet=0
 reps=1
+group_nice=
 rt=
 lg_args=
 ns=
@@ -63,6 +68,7 @@ while [ $# -gt 0 ]; do
 	--quiet) quiet=$2; shift 2 ;;
 	--reps) reps=$2; shift 2 ;;
 	--nice) rt="nice -n $2"; shift 2 ;;
+	--group-nice) group_nice=$2; shift 2 ;;
 	--rt) rt="chrt -f 10"; shift ;;
 	--*) lg_args="$lg_args $1 $2"; shift 2 ;;
 	*) ns="$ns $1"; shift ;;
@@ -121,6 +127,13 @@ wait_quiet() {
 		t=$((t + 2))
 	done
 }
+
+if [ -n "$group_nice" ]; then
+	old=$(awk '{print $3}' /proc/self/autogroup)
+	echo "$group_nice" >/proc/self/autogroup
+	trap 'echo "$old" >/proc/self/autogroup' EXIT
+	echo "run_load.sh: $(cat /proc/self/autogroup)" >&2
+fi
 
 results=$out/results.txt
 : >"$results"

@@ -82,6 +82,7 @@ struct server {
 	struct vm_session *capture_session;
 	struct conn *conns;
 	int timer_fd, signal_fd;
+	int64_t tick_next_ns, tick_period_ns; /* the timer's next nominal expiry */
 	bool stopping;
 	int64_t stop_deadline_ns;
 	int exit_code;
@@ -474,6 +475,11 @@ static void on_tick(void)
 	if (read(srv.timer_fd, &expirations, sizeof expirations) != sizeof expirations)
 		return;
 	int64_t t0 = now_ns();
+	/* Frame deadlines are compared with the nominal time of this tick, not
+	 * with when the loop got round to the timer: each frame then leaves at
+	 * the tick the grid chooses, however late this wake-up was. */
+	srv.tick_next_ns += (int64_t)expirations * srv.tick_period_ns;
+	int64_t tick_ns = srv.tick_next_ns - srv.tick_period_ns;
 	vm_metrics.ticks++;
 	if (expirations > 1)
 		vm_metrics.ticks_late += expirations - 1;
@@ -481,7 +487,7 @@ static void on_tick(void)
 	poll_capture(t0);
 #endif
 	for (size_t i = 0; i < srv.n_sessions; i++)
-		vm_session_tick(srv.sessions[i], t0);
+		vm_session_tick(srv.sessions[i], tick_ns);
 	check_stalled(t0);
 	drop_expired_sessions(t0);
 	vm_notify_watchdog(srv.notify, t0);
@@ -666,6 +672,8 @@ static int start_clock(void)
 	};
 	if (timerfd_settime(srv.timer_fd, TFD_TIMER_ABSTIME, &its, NULL) < 0)
 		return -1;
+	srv.tick_period_ns = period;
+	srv.tick_next_ns = first;
 	return adopt(srv.timer_fd);
 }
 

@@ -109,15 +109,24 @@ static void broadcast(struct vm_session *s, const char *msg, size_t len)
 
 static int64_t log_now; /* the time of the message being handled, for slog */
 
-void vm_session_error(struct vm_session *s, void *conn, enum vm_error_code e, const char *message)
+/* Sends an error; `counted` says whether it refuses something new (a
+ * summary of refusals already counted is not). */
+static void send_error(struct vm_session *s, void *conn, enum vm_error_code e, const char *message,
+		       bool counted)
 {
 	char buf[512];
 	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
-	vm_metrics.rejected[e]++;
+	if (counted)
+		vm_metrics.rejected[e]++;
 	slog(s, log_now, "%s: %s", vm_error_code_name(e), message);
 	send_control(s, conn, buf, n);
 	if (vm_error_code_fatal(e))
 		s->cfg.ops->close(conn);
+}
+
+void vm_session_error(struct vm_session *s, void *conn, enum vm_error_code e, const char *message)
+{
+	send_error(s, conn, e, message, true);
 }
 
 static void errorf(struct vm_session *s, void *conn, enum vm_error_code e, const char *fmt, ...)
@@ -622,6 +631,7 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o)
 		return;
 	}
 	int i = 0, errors = 0;
+	enum vm_error_code rest_code = VM_ERR_BAD_FIELD;
 	cJSON_ArrayForEach(it, items)
 	{
 		const cJSON *p = cJSON_GetObjectItemCaseSensitive(it, "p");
@@ -651,16 +661,27 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o)
 			}
 		}
 		if (code != VM_ERR_COUNT) {
-			if (errors++ < MAX_ITEM_ERRORS)
+			if (errors++ < MAX_ITEM_ERRORS) {
 				errorf(s, conn, code, "phonemes item %d: %s", i, why);
-			else
+			} else {
 				vm_metrics.rejected[code]++;
+				/* the summary names the refusals' code when
+				 * they share one */
+				if (errors == MAX_ITEM_ERRORS + 1)
+					rest_code = code;
+				else if (rest_code != code)
+					rest_code = VM_ERR_BAD_FIELD;
+			}
 		}
 		i++;
 	}
-	if (errors > MAX_ITEM_ERRORS)
-		errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: %d more items refused",
-		       errors - MAX_ITEM_ERRORS);
+	if (errors > MAX_ITEM_ERRORS) {
+		/* each refused item is counted above: the summary is not */
+		char msg[96];
+		snprintf(msg, sizeof msg, "phonemes: %d more items refused",
+			 errors - MAX_ITEM_ERRORS);
+		send_error(s, conn, rest_code, msg, false);
+	}
 }
 
 static void on_emotion(struct vm_session *s, void *conn, const cJSON *o)

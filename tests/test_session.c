@@ -518,6 +518,37 @@ static void test_late_phoneme(void **state)
 	fake_clear(&a);
 }
 
+/* More refused items than get a message each: one summary under the items'
+ * own code, and every item counted once in the metrics. */
+static void test_many_refused_items_counted_once(void **state)
+{
+	struct vm_session *s = session(4);
+	struct fake a = {0};
+	vm_session_attach(s, &a, 1);
+	stream_hello(s, &a, "asap", 32000, 1);
+	fake_clear(&a);
+	uint64_t late = vm_metrics.rejected[VM_ERR_TOO_LATE];
+	uint64_t bad = vm_metrics.rejected[VM_ERR_BAD_FIELD];
+	char msg[2048] = "{\"type\":\"phonemes\",\"items\":[";
+	for (int i = 0; i < 12; i++) {
+		char item[64];
+		snprintf(item, sizeof item, "%s{\"p\":\"a\",\"start\":%.2f,\"end\":%.2f}",
+			 i ? "," : "", 0.01 + 0.02 * i, 0.02 + 0.02 * i);
+		strcat(msg, item);
+	}
+	strcat(msg, "]}");
+	text(s, &a, msg, 1);
+	assert_int_equal(count_type(&a, "error"), 9); /* 8 items and the summary */
+	char code[64];
+	assert_string_equal(type_of(&a, a.n - 1, code, sizeof code), "error");
+	assert_string_equal(code, "too_late");
+	assert_non_null(strstr(a.msgs[a.n - 1], "4 more items refused"));
+	assert_int_equal(vm_metrics.rejected[VM_ERR_TOO_LATE] - late, 12);
+	assert_int_equal(vm_metrics.rejected[VM_ERR_BAD_FIELD] - bad, 0);
+	vm_session_free(s);
+	fake_clear(&a);
+}
+
 static void test_producer_leaves_and_idle(void **state)
 {
 	struct vm_session *s = session(4);
@@ -598,6 +629,7 @@ int main(void)
 		cmocka_unit_test(test_audio_fragments_and_odd_length),
 		cmocka_unit_test(test_phoneme_errors_keep_the_good),
 		cmocka_unit_test(test_late_phoneme),
+		cmocka_unit_test(test_many_refused_items_counted_once),
 		cmocka_unit_test(test_producer_leaves_and_idle),
 		cmocka_unit_test(test_capture_session),
 	};

@@ -1214,13 +1214,16 @@ def test_error_burst_every_message_answered():
         n_json = len([e for e in y.errors() if e["code"] == "bad_json"])
         rej = d.rejected()
         note(f"burst: a 12-bad-item phonemes message got {len(item_errs)} errors "
-             f"({item_errs.count('bad_time')} bad_time, {item_errs.count('bad_field')} "
-             f"summary; want 8 + 1), ended {'received' if got_ended else 'LOST'}; "
+             f"({item_errs.count('bad_time')} bad_time: 8 items and the summary, "
+             f"want 9), ended {'received' if got_ended else 'LOST'}; "
              f"12 back-to-back bad messages got {n_json} bad_json answers, the start after "
              f"them {'its ready' if got_ready else 'NO ready'}; /metrics bad_json "
-             f"{rej['bad_json']:.0f} bad_time {rej['bad_time']:.0f}")
+             f"{rej['bad_json']:.0f} bad_time {rej['bad_time']:.0f} bad_field {rej['bad_field']:.0f}")
         assert rej["bad_json"] == 12 and rej["bad_time"] == 12, rej
-        assert item_errs == ["bad_time"] * 8 + ["bad_field"], item_errs
+        assert rej["bad_field"] == 0, rej
+        # eight items one by one, then a summary under their own code; the
+        # metrics count each refused item once (12), not the summary
+        assert item_errs == ["bad_time"] * 9, item_errs
         assert "4 more" in x.errors()[-1]["message"], x.errors()[-1]
         assert got_ended, "ended lost after a burst of errors"
         assert n_json == 12, f"{n_json} of 12 back-to-back bad messages answered"

@@ -54,7 +54,9 @@ struct vm_pitch {
 	/* decimation */
 	int K;          /* FIR half length */
 	float *fir;     /* 2K + 1 taps */
-	float *feed_x;  /* input block for the FIR */
+	float *feed_x;  /* D polyphase components of the FIR input */
+	size_t phase_len; /* floats per component */
+	size_t *tap_at; /* 2K + 1: where tap k reads, (t % D) * phase_len + t / D, t = 2K - k */
 	struct vm_history dec;
 
 	/* autocorrelation */
@@ -138,9 +140,15 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	 * Nyquist frequency, unity gain at DC. */
 	p->K = p->D == 1 ? 0 : 8 * p->D;
 	p->fir = xcalloc((size_t)(2 * p->K + 1), sizeof *p->fir, &failed);
-	p->feed_x = xcalloc((size_t)(FEED_BLOCK * p->D + 2 * p->K + 1), sizeof(float), &failed);
+	p->phase_len = (size_t)FEED_BLOCK + (size_t)(2 * p->K / p->D) + 16;
+	p->feed_x = xcalloc(p->phase_len * (size_t)p->D, sizeof(float), &failed);
+	p->tap_at = xcalloc((size_t)(2 * p->K + 1), sizeof *p->tap_at, &failed);
 	if (failed)
 		goto fail;
+	for (int k = 0; k <= 2 * p->K; k++) {
+		int t = 2 * p->K - k;
+		p->tap_at[k] = (size_t)(t % p->D) * p->phase_len + (size_t)(t / p->D);
+	}
 	if (p->D == 1) {
 		p->fir[0] = 1.0f;
 	} else {
@@ -257,6 +265,7 @@ void vm_pitch_free(struct vm_pitch *p)
 	free(p->dec.buf);
 	free(p->fir);
 	free(p->feed_x);
+	free(p->tap_at);
 	free(p);
 }
 
@@ -289,6 +298,38 @@ int64_t vm_pitch_reach_after(const struct vm_pitch *p)
 	return (int64_t)(p->half + 1) * p->D + p->K + p->D;
 }
 
+/* Decimation, vectorised across outputs: the input block is split into its
+ * D polyphase components, so that tap k of eight consecutive outputs reads
+ * eight consecutive samples of one component.  Each output still sums its
+ * taps in the order k = 0 .. 2K, as the scalar loop did, so the result is
+ * the same bit for bit. */
+static void fir_block(const struct vm_pitch *p, const struct vm_history *in, int64_t start,
+		      int64_t avail, float *out)
+{
+	const int D = p->D, K2 = 2 * p->K;
+	const size_t cap = p->phase_len;
+	const size_t len = (size_t)((avail + 7) & ~7) + (size_t)(K2 / D) + 1;
+	/* Component r holds input start + i*D + r, i < len; the samples beyond
+	 * the span are not needed by the outputs written, but are read (and
+	 * discarded) by the last partial block of eight. */
+	for (int r = 0; r < D; r++) {
+		float *ph = p->feed_x + (size_t)r * cap;
+		for (size_t i = 0; i < len; i++)
+			ph[i] = vm_history_at(in, start + (int64_t)i * D + r);
+	}
+	for (int64_t j = 0; j < avail; j += 8) {
+		float acc[8] = {0};
+		for (int k = 0; k <= K2; k++) {
+			const float c = p->fir[k];
+			const float *x = p->feed_x + p->tap_at[k] + j;
+			for (int l = 0; l < 8; l++)
+				acc[l] += c * x[l];
+		}
+		for (int l = 0; l < 8; l++)
+			out[j + l] = acc[l];
+	}
+}
+
 void vm_pitch_feed(struct vm_pitch *p, const struct vm_history *in)
 {
 	/* Decimated sample j is the filtered input around input sample j*D;
@@ -301,15 +342,13 @@ void vm_pitch_feed(struct vm_pitch *p, const struct vm_history *in)
 		if (avail > FEED_BLOCK)
 			avail = FEED_BLOCK;
 		int64_t start = j0 * p->D - p->K;
-		size_t span = (size_t)((avail - 1) * p->D + 2 * p->K + 1);
-		vm_history_read(in, start, p->feed_x, span);
 		float out[FEED_BLOCK];
-		for (int64_t j = 0; j < avail; j++) {
-			const float *x = p->feed_x + j * p->D;
-			float acc = 0.0f;
-			for (int k = 0; k <= 2 * p->K; k++)
-				acc += p->fir[k] * x[2 * p->K - k];
-			out[j] = acc;
+		if (p->D == 1) {
+			/* One tap of 1: acc = 0 + 1 * x, i.e. x with -0 read as +0. */
+			for (int64_t j = 0; j < avail; j++)
+				out[j] = vm_history_at(in, start + j) + 0.0f;
+		} else {
+			fir_block(p, in, start, avail, out);
 		}
 		vm_history_write(&p->dec, out, (size_t)avail);
 	}

@@ -54,7 +54,7 @@ session_dep = declare_dependency(link_with: libsession, dependencies: [core_dep,
 
 # The daemon: the only code that includes libwebsockets.h and portaudio.h.
 if lws_dep.found()
-  daemon_sources = files('server.c', 'notify.c', 'cmd_serve.c')
+  daemon_sources = files('server.c', 'sockstat.c', 'notify.c', 'cmd_serve.c')
   daemon_args = ['-DVM_HAVE_DAEMON=1']
   daemon_deps = [session_dep, lws_dep]
   if portaudio_dep.found()

@@ -29,6 +29,7 @@
 #include "notify.h"
 #include "server.h"
 #include "session.h"
+#include "sockstat.h"
 #include "visemed/output.h"
 #ifdef VM_HAVE_PORTAUDIO
 #include "capture.h"
@@ -39,6 +40,7 @@
 #define CTRL_MAX 1024
 #define SHUTDOWN_GRACE_NS (NS * 9 / 10)
 #define CAPTURE_CHUNK 4096
+#define STALL_CHECK_TICKS 24 /* ticks between looks for stalled clients */
 
 struct conn {
 	struct lws *wsi;
@@ -57,6 +59,8 @@ struct conn {
 	int ctrl_head, ctrl_n;
 	int64_t waiting_since_ns; /* oldest unsent message; 0 = nothing waits */
 	bool close_after;         /* close once the queue is written */
+	int64_t waits_since_ns;   /* data waiting for it since (check_stalled) */
+	uint64_t acked;           /* bytes its peer had acknowledged then */
 	bool closing;
 	/* incoming */
 	char *rx;
@@ -83,6 +87,8 @@ struct server {
 	struct conn *conns;
 	int timer_fd, signal_fd;
 	int64_t tick_next_ns, tick_period_ns; /* the timer's next nominal expiry */
+	size_t analyse_from;      /* first session of the next tick's ingest */
+	unsigned ticks_since_check;
 	bool stopping;
 	int64_t stop_deadline_ns;
 	int exit_code;
@@ -105,12 +111,32 @@ static int64_t now_ns(void)
 
 /* ---- outgoing ---- */
 
-static void conn_send(void *p, const char *msg, size_t len, bool is_frame)
+/* A paced frame is written straight from the tick when nothing else waits
+ * for this connection: it leaves at the tick's time, not after whatever the
+ * next pass of the event loop brings, and costs no extra pass.  A short
+ * write is kept by libwebsockets (lws_partial_buffered) and finished on
+ * POLLOUT; until then frames take the slot. */
+static bool conn_write_now(struct conn *c, const char *msg, size_t len)
+{
+	if (c->frame_pending || c->ctrl_n || c->close_after || len > c->frame_cap ||
+	    lws_partial_buffered(c->wsi))
+		return false;
+	memcpy(c->frame + LWS_PRE, msg, len);
+	if (lws_write(c->wsi, c->frame + LWS_PRE, len, LWS_WRITE_TEXT) < (int)len) {
+		c->closing = true; /* the socket failed: close it from its callback */
+		lws_callback_on_writable(c->wsi);
+	}
+	return true;
+}
+
+static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
 {
 	struct conn *c = p;
 	if (c->closing)
 		return;
-	if (is_frame) {
+	if (kind == VM_SEND_FRAME_NOW && conn_write_now(c, msg, len))
+		return;
+	if (kind != VM_SEND_CONTROL) {
 		if (len > c->frame_cap)
 			return;
 		if (c->frame_pending)
@@ -198,7 +224,7 @@ static void send_fatal(struct conn *c, enum vm_error_code e, const char *message
 	char buf[512];
 	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
 	vm_metrics.rejected[e]++;
-	conn_send(c, buf, n, false);
+	conn_send(c, buf, n, VM_SEND_CONTROL);
 	conn_close(c);
 }
 
@@ -432,11 +458,29 @@ static int http_writable(struct conn *c, struct lws *wsi)
 
 static void reload(void);
 
+/* A client has stalled when something has waited for it (in our slots, in
+ * libwebsockets, or in its socket, unsent because its receive window is
+ * closed) and it has taken nothing (no byte acknowledged) for
+ * client_max_lag_s.  Frames are written straight into the socket, so the
+ * kernel's queue, not only our slots, tells whether it reads. */
+static bool conn_stalled(struct conn *c, int64_t now, int64_t lag)
+{
+	bool waits = c->waiting_since_ns || lws_partial_buffered(c->wsi);
+	struct vm_sockstat st = {0};
+	if (vm_sockstat(lws_get_socket_fd(c->wsi), &st) == 0 && st.unsent)
+		waits = true;
+	if (!waits || !c->waits_since_ns || (st.unsent && st.acked != c->acked))
+		c->waits_since_ns = waits ? now : 0; /* nothing waits, or it took some */
+	if (st.unsent)
+		c->acked = st.acked;
+	return waits && now - c->waits_since_ns > lag;
+}
+
 static void check_stalled(int64_t now)
 {
 	int64_t lag = (int64_t)(srv.cfg.client_max_lag_s * NS);
 	for (struct conn *c = srv.conns; c; c = c->next) {
-		if (c->closing || !c->waiting_since_ns || now - c->waiting_since_ns <= lag)
+		if (c->closing || c->is_http || !conn_stalled(c, now, lag))
 			continue;
 		/* Its socket is full: no message can reach it; just close. */
 		vm_metrics.rejected[VM_ERR_TOO_SLOW]++;
@@ -488,7 +532,21 @@ static void on_tick(void)
 #endif
 	for (size_t i = 0; i < srv.n_sessions; i++)
 		vm_session_tick(srv.sessions[i], tick_ns);
-	check_stalled(t0);
+	/* The frames are out: now the audio that came in since, within half a
+	 * tick; what is left waits for its session's next frame or tick. */
+	int64_t budget_end = t0 + srv.tick_period_ns / 2;
+	size_t n = srv.n_sessions;
+	for (size_t k = 0; k < n; k++) {
+		if (vm_session_analyse(srv.sessions[(srv.analyse_from + k) % n]) &&
+		    now_ns() > budget_end) {
+			srv.analyse_from = (srv.analyse_from + k + 1) % n; /* fair next time */
+			break;
+		}
+	}
+	if (srv.ticks_since_check++ >= STALL_CHECK_TICKS) {
+		srv.ticks_since_check = 0;
+		check_stalled(t0);
+	}
 	drop_expired_sessions(t0);
 	vm_notify_watchdog(srv.notify, t0);
 	double dt = (double)(now_ns() - t0) / NS;

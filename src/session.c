@@ -2,8 +2,12 @@
  *
  * An utterance runs from `start` to `ended`:
  *   IDLE --start--> RUNNING --end / idle / producer gone--> ENDING --last frame--> IDLE
- * Audio is analysed as it arrives; frames are produced by the pacing tick
- * (realtime) or as soon as the data and the consumers allow (asap).
+ * Frames are produced by the pacing tick (realtime) or as soon as the data
+ * and the consumers allow (asap).  Audio of an asap utterance is analysed as
+ * it arrives; audio of a realtime one is kept as received in a small pending
+ * buffer and analysed from the tick (just before a frame that needs it, or
+ * after the tick's frames are out), so that receiving never delays the
+ * clock.  A message that does not fit the pending buffer is analysed at once.
  */
 #include <errno.h>
 #include <math.h>
@@ -25,6 +29,7 @@
 #define AUDIO_CHUNK 1024
 #define MAX_ITEM_ERRORS 8
 #define CONTROL_MAX 1024
+#define PENDING_SAMPLES 2048 /* realtime audio received, not yet analysed */
 
 enum state { IDLE, RUNNING, ENDING };
 enum encoding { S16LE, F32LE };
@@ -70,6 +75,8 @@ struct vm_session {
 		int16_t s16[AUDIO_CHUNK];
 		float f32[AUDIO_CHUNK];
 	} conv;
+	uint8_t *pending;   /* PENDING_SAMPLES samples as received */
+	size_t pending_len; /* bytes */
 
 	/* log rate limit */
 	int64_t log_window_ns;
@@ -98,7 +105,7 @@ static void slog(struct vm_session *s, int64_t now, const char *fmt, ...)
 
 static void send_control(struct vm_session *s, void *conn, const char *msg, size_t len)
 {
-	s->cfg.ops->send(conn, msg, len, false);
+	s->cfg.ops->send(conn, msg, len, VM_SEND_CONTROL);
 }
 
 static void broadcast(struct vm_session *s, const char *msg, size_t len)
@@ -151,8 +158,9 @@ struct vm_session *vm_session_new(const char *id, const struct vm_session_config
 	s->cons = calloc(c->max_clients ? c->max_clients : 1, sizeof *s->cons);
 	s->frame_cap = vm_output_frame_max(VM_MAX_VISEMES);
 	s->frame_msg = malloc(s->frame_cap);
+	s->pending = malloc(PENDING_SAMPLES * sizeof(float));
 	s->weights = calloc(VM_MAX_VISEMES, sizeof *s->weights);
-	if (!s->cons || !s->frame_msg || !s->weights) {
+	if (!s->cons || !s->frame_msg || !s->weights || !s->pending) {
 		vm_session_free(s);
 		return NULL;
 	}
@@ -167,6 +175,7 @@ void vm_session_free(struct vm_session *s)
 	vm_analyser_free(s->a);
 	free(s->cons);
 	free(s->frame_msg);
+	free(s->pending);
 	free(s->weights);
 	free(s);
 }
@@ -234,6 +243,7 @@ static void finish_utterance(struct vm_session *s, const char *reason)
 /* Stops taking audio: the rest of the frames follow, then `ended`. */
 static void end_audio(struct vm_session *s, const char *reason)
 {
+	vm_session_analyse(s);
 	if (s->state != RUNNING)
 		return;
 	vm_analyser_finish(s->a);
@@ -254,7 +264,8 @@ static void produce(struct vm_session *s, uint64_t k)
 	for (size_t i = 0; i < s->n_cons; i++) {
 		if (!s->cons[i].frames)
 			continue;
-		s->cfg.ops->send(s->cons[i].conn, s->frame_msg, (size_t)len, true);
+		s->cfg.ops->send(s->cons[i].conn, s->frame_msg, (size_t)len,
+				 s->asap ? VM_SEND_FRAME : VM_SEND_FRAME_NOW);
 		vm_metrics.frames_sent++;
 	}
 	s->frames++;
@@ -321,6 +332,7 @@ int vm_session_tick(struct vm_session *s, int64_t now)
 		finish_utterance(s, s->end_reason);
 		return 0;
 	}
+	vm_session_analyse(s); /* everything received counts for this frame */
 	produce(s, s->next_k++);
 	if (complete(s))
 		finish_utterance(s, s->end_reason);
@@ -551,6 +563,7 @@ static int begin_utterance(struct vm_session *s, void *producer, double rate, en
 	s->lookahead = lookahead_s;
 	s->asap = asap;
 	s->samples = 0;
+	s->pending_len = 0;
 	s->have_t0 = false;
 	s->next_k = s->frames = 0;
 	s->carry_len = 0;
@@ -747,7 +760,8 @@ void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t l
 	cJSON_Delete(o);
 }
 
-static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
+/* Runs the analyser over samples in the utterance's encoding. */
+static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
 {
 	size_t width = s->enc == S16LE ? 2 : 4;
 	while (n_samples) {
@@ -763,10 +777,34 @@ static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_sample
 					s->conv.f32[i] = 0.0f; /* NaN/Inf would poison the track */
 			vm_analyser_push_f32(s->a, s->conv.f32, k);
 		}
-		s->samples += k;
 		p += k * width;
 		n_samples -= k;
 	}
+}
+
+size_t vm_session_analyse(struct vm_session *s)
+{
+	if (!s->pending_len)
+		return 0;
+	size_t n = s->pending_len / (s->enc == S16LE ? 2 : 4);
+	s->pending_len = 0;
+	analyse_samples(s, s->pending, n);
+	return n;
+}
+
+/* Received samples: asap audio is analysed now, realtime audio waits in the
+ * pending buffer for the tick unless it does not fit. */
+static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
+{
+	size_t width = s->enc == S16LE ? 2 : 4, bytes = n_samples * width;
+	s->samples += n_samples;
+	if (!s->asap && s->pending_len + bytes <= PENDING_SAMPLES * width) {
+		memcpy(s->pending + s->pending_len, p, bytes);
+		s->pending_len += bytes;
+		return;
+	}
+	vm_session_analyse(s);
+	analyse_samples(s, p, n_samples);
 }
 
 void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t len, bool first,

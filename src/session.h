@@ -18,10 +18,16 @@
 #include "protocol.h"
 #include "visemed/model.h"
 
+enum vm_send_kind {
+	VM_SEND_CONTROL,   /* queued in order, never dropped silently */
+	VM_SEND_FRAME,     /* a one-frame slot where the latest wins */
+	VM_SEND_FRAME_NOW, /* a paced frame: written at once when conn has
+			    * nothing queued, else as VM_SEND_FRAME */
+};
+
 struct vm_session_ops {
-	/* Queues a message for conn.  Frames (is_frame) go to a one-frame slot
-	 * where the latest wins; other messages are never dropped silently. */
-	void (*send)(void *conn, const char *msg, size_t len, bool is_frame);
+	/* Sends or queues a message for conn. */
+	void (*send)(void *conn, const char *msg, size_t len, enum vm_send_kind kind);
 	/* Closes conn after its queued messages (after a fatal error). */
 	void (*close)(void *conn);
 	/* True while conn still holds an unsent frame (asap pacing waits). */
@@ -71,8 +77,14 @@ void vm_session_error(struct vm_session *s, void *conn, enum vm_error_code e,
 
 /* Pacing: sends the frame that is due at monotonic time now_ns (skipping
  * missed ones), ends utterances that are complete or idle.  Returns the
- * number of frames produced. */
+ * number of frames produced.  Audio received for a realtime utterance is
+ * analysed here, just before the frame that needs it, or by
+ * vm_session_analyse(). */
 int vm_session_tick(struct vm_session *s, int64_t now_ns);
+/* Analyses the audio received and not yet analysed (the server calls it
+ * after a tick's frames are out, so that ingest never delays them).
+ * Returns the number of samples analysed. */
+size_t vm_session_analyse(struct vm_session *s);
 /* A consumer took its frame: asap pacing may produce the next. */
 void vm_session_writable(struct vm_session *s, void *conn);
 

@@ -31,9 +31,10 @@ struct fake {
 	bool busy; /* pretend the frame slot is still full */
 };
 
-static void fake_send(void *conn, const char *msg, size_t len, bool is_frame)
+static void fake_send(void *conn, const char *msg, size_t len, enum vm_send_kind kind)
 {
 	struct fake *f = conn;
+	bool is_frame = kind != VM_SEND_CONTROL;
 	if (f->n == MAXMSG)
 		return;
 	f->msgs[f->n] = strndup(msg, len);

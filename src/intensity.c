@@ -76,35 +76,90 @@ int64_t vm_intensity_half_window(const struct vm_intensity *in)
 	return in->half;
 }
 
+/* The float accumulators: 32 independent partial sums (lane j sums the
+ * samples i with i % 32 == j), so that the loops vectorise without
+ * -ffast-math and are not bound by the latency of a single chain of
+ * additions.  They are four arrays of eight, not one of 32, so that gcc
+ * keeps them in registers. */
+#define LANES 32
+
 float vm_intensity_frame(struct vm_intensity *in, const struct vm_history *h, int64_t centre)
 {
-	float *x = in->scratch;
-	vm_history_read(h, centre - in->half, x, in->len);
+	/* The window is read in place unless it wraps around the end of the
+	 * ring (rarely); the arithmetic is the same either way. */
+	const size_t at = (size_t)(centre - in->half) & h->mask;
+	const float *x = h->buf + at;
+	if (at + in->len > h->mask + 1) {
+		vm_history_read(h, centre - in->half, in->scratch, in->len);
+		x = in->scratch;
+	}
 
-	/* Two passes with eight independent float accumulators, so that the
-	 * loops vectorise without -ffast-math. */
-	float m8[8] = {0}, b8[8] = {0};
-	size_t i = 0, n8 = in->len & ~(size_t)7;
+	/* Two passes (mean, then the weighted square of the deviation) over
+	 * y = x - x[centre]: a DC offset then costs no precision in the float
+	 * sums (the old code lost up to 0.2 dB on quiet frames riding on a
+	 * half-scale offset, against a computation in double). */
+	const float ref = x[in->half];
+	float m0[8] = {0}, m1[8] = {0}, m2[8] = {0}, m3[8] = {0};
+	size_t i = 0, n8 = in->len - in->len % LANES;
 	const float *w = in->window;
-	for (; i < n8; i += 8)
-		for (int j = 0; j < 8; j++)
-			m8[j] += x[i + j];
+	for (; i < n8; i += LANES) {
+		const float *xi = x + i;
+		for (int l = 0; l < 8; l++)
+			m0[l] += xi[l] - ref;
+		for (int l = 0; l < 8; l++)
+			m1[l] += xi[8 + l] - ref;
+		for (int l = 0; l < 8; l++)
+			m2[l] += xi[16 + l] - ref;
+		for (int l = 0; l < 8; l++)
+			m3[l] += xi[24 + l] - ref;
+	}
 	double ms = 0.0;
-	for (int j = 0; j < 8; j++)
-		ms += m8[j];
+	for (int l = 0; l < 8; l++)
+		ms += m0[l];
+	for (int l = 0; l < 8; l++)
+		ms += m1[l];
+	for (int l = 0; l < 8; l++)
+		ms += m2[l];
+	for (int l = 0; l < 8; l++)
+		ms += m3[l];
 	for (; i < in->len; i++)
-		ms += x[i];
-	float mean = (float)(ms / (double)in->len);
-	for (i = 0; i < n8; i += 8)
-		for (int j = 0; j < 8; j++) {
-			float d = x[i + j] - mean;
-			b8[j] += w[i + j] * d * d;
+		ms += x[i] - ref;
+	const float mean = (float)(ms / (double)in->len); /* of y */
+	float b0[8] = {0}, b1[8] = {0}, b2[8] = {0}, b3[8] = {0};
+	for (i = 0; i < n8; i += LANES) {
+		const float *xi = x + i, *wi = w + i;
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++) {
+			float d = (xi[l] - ref) - mean;
+			b0[l] += wi[l] * d * d;
 		}
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++) {
+			float d = (xi[8 + l] - ref) - mean;
+			b1[l] += wi[8 + l] * d * d;
+		}
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++) {
+			float d = (xi[16 + l] - ref) - mean;
+			b2[l] += wi[16 + l] * d * d;
+		}
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++) {
+			float d = (xi[24 + l] - ref) - mean;
+			b3[l] += wi[24 + l] * d * d;
+		}
+	}
 	double sum = 0.0;
-	for (int j = 0; j < 8; j++)
-		sum += b8[j];
+	for (int l = 0; l < 8; l++)
+		sum += b0[l];
+	for (int l = 0; l < 8; l++)
+		sum += b1[l];
+	for (int l = 0; l < 8; l++)
+		sum += b2[l];
+	for (int l = 0; l < 8; l++)
+		sum += b3[l];
 	for (; i < in->len; i++) {
-		double d = x[i] - mean;
+		double d = (x[i] - ref) - mean;
 		sum += w[i] * d * d;
 	}
 	double intensity = sum / in->sum_w / 4.0e-10;

@@ -27,6 +27,7 @@
 #include <fftw3.h>
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "pitch.h"
 
@@ -67,7 +68,8 @@ struct vm_pitch {
 	float *ac;      /* nfft, inverse FFT output */
 	fftwf_complex *spec;
 	fftwf_plan fwd, inv;
-	float *x;       /* N, raw window */
+	float *x;       /* N, raw window (when it wraps around the ring) */
+	double *score;  /* maxc: scores of the candidates being listed */
 
 	/* sliding maximum of frame peaks (monotonic deque) */
 	float *dq_val;
@@ -188,6 +190,7 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	p->window = xcalloc((size_t)p->N, sizeof(float), &failed);
 	p->window_r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
 	p->x = xcalloc((size_t)p->N, sizeof(float), &failed);
+	p->score = xcalloc((size_t)p->maxc, sizeof(double), &failed);
 	p->dq_cap = p->peak_frames + 1;
 	p->dq_val = xcalloc((size_t)p->dq_cap, sizeof(float), &failed);
 	p->dq_idx = xcalloc((size_t)p->dq_cap, sizeof(int64_t), &failed);
@@ -260,6 +263,7 @@ void vm_pitch_free(struct vm_pitch *p)
 	free(p->dq_val);
 	free(p->dq_idx);
 	free(p->x);
+	free(p->score);
 	free(p->window);
 	free(p->window_r);
 	free(p->dec.buf);
@@ -379,16 +383,120 @@ static float global_peak(struct vm_pitch *p, int64_t frame, float peak)
 
 static double r_at(const struct vm_pitch *p, const float *r, double x);
 
-/* Lists the candidates of one frame into slot `sl` (Boersma section 4). */
+/* Maxima of |v| are taken on the bit patterns: for v >= 0 (not NaN) the
+ * order of the IEEE bits as int32 is that of the values, and the integer
+ * maximum vectorises without -ffast-math where the float one does not. */
+static float float_of_bits(int32_t b)
+{
+	float f;
+	memcpy(&f, &b, sizeof f);
+	return f;
+}
+
+/* out = (x - mean) * w over n samples; returns max |x - mean|.  Eight
+ * lanes, so that gcc vectorises it. */
+static float window_frame(const float *restrict x, const float *restrict w,
+			  float *restrict out, int n, float mean)
+{
+	int32_t pk8[8] = {0};
+	int i = 0;
+	for (; i + 8 <= n; i += 8) {
+		float v[8];
+		int32_t b[8];
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++) {
+			v[l] = x[i + l] - mean;
+			out[i + l] = v[l] * w[i + l];
+		}
+		memcpy(b, v, sizeof b);
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++) {
+			int32_t a = b[l] & 0x7fffffff;
+			pk8[l] = a > pk8[l] ? a : pk8[l];
+		}
+	}
+	float peak = 0.0f;
+	for (int l = 0; l < 8; l++)
+		if (float_of_bits(pk8[l]) > peak)
+			peak = float_of_bits(pk8[l]);
+	for (; i < n; i++) {
+		float v = x[i] - mean;
+		float a = fabsf(v);
+		if (a > peak)
+			peak = a;
+		out[i] = v * w[i];
+	}
+	return peak;
+}
+
+/* max |x| over n samples. */
+static float abs_peak(const float *restrict x, int n)
+{
+	int32_t pk8[8] = {0};
+	int i = 0;
+	for (; i + 8 <= n; i += 8) {
+		int32_t b[8];
+		memcpy(b, x + i, sizeof b);
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++) {
+			int32_t a = b[l] & 0x7fffffff;
+			pk8[l] = a > pk8[l] ? a : pk8[l];
+		}
+	}
+	float peak = 0.0f;
+	for (int l = 0; l < 8; l++)
+		if (float_of_bits(pk8[l]) > peak)
+			peak = float_of_bits(pk8[l]);
+	for (; i < n; i++)
+		if (fabsf(x[i]) > peak)
+			peak = fabsf(x[i]);
+	return peak;
+}
+
+/* r = ac / (ac[0] * wr) over n lags (Boersma eq. 9). */
+static void normalise(const float *restrict ac, const float *restrict wr, float *restrict r,
+		      int n)
+{
+	const float ac0 = ac[0];
+	int i = 0;
+	for (; i + 8 <= n; i += 8)
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++)
+			r[i + l] = ac[i + l] / (ac0 * wr[i + l]);
+	for (; i < n; i++)
+		r[i] = ac[i] / (ac0 * wr[i]);
+}
+
+/* Lists the candidates of one frame into slot `sl` (Boersma section 4).
+ *
+ * The per-sample loops run on eight independent lanes so that gcc
+ * vectorises them without -ffast-math; maxima and the elementwise
+ * operations give the same values as one scalar loop would. */
 static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int64_t index)
 {
 	int64_t jc = dec_centre(p, centre);
-	vm_history_read(&p->dec, jc - p->half, p->x, (size_t)p->N);
+	/* The window is read in place unless it wraps around the ring. */
+	const size_t at = (size_t)(jc - p->half) & p->dec.mask;
+	const float *x = p->dec.buf + at;
+	if (at + (size_t)p->N > p->dec.mask + 1) {
+		vm_history_read(&p->dec, jc - p->half, p->x, (size_t)p->N);
+		x = p->x;
+	}
+	const int N = p->N;
 
-	/* Local mean over one longest period on each side of the centre. */
+	/* Local mean over one longest period on each side of the centre
+	 * (in double: eight partial sums). */
+	const int m_lo = p->half - p->period, m_n = 2 * p->period, m_n8 = m_n & ~7;
+	double m8[8] = {0};
+	for (int i = 0; i < m_n8; i += 8)
+#pragma GCC unroll 8
+		for (int l = 0; l < 8; l++)
+			m8[l] += x[m_lo + i + l];
 	double mean = 0.0;
-	for (int i = p->half - p->period; i < p->half + p->period; i++)
-		mean += p->x[i];
+	for (int l = 0; l < 8; l++)
+		mean += m8[l];
+	for (int i = m_n8; i < m_n; i++)
+		mean += x[m_lo + i];
 	mean /= 2.0 * p->period;
 
 	float raw_peak = 0.0f, local_peak = 0.0f;
@@ -397,20 +505,9 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 		lo = 0;
 	if (hi > p->N)
 		hi = p->N;
-	for (int i = 0; i < p->N; i++) {
-		float v = (float)(p->x[i] - mean);
-		float a = fabsf(v);
-		if (a > raw_peak)
-			raw_peak = a;
-		p->frame[i] = v * p->window[i];
-	}
-	for (int i = p->N; i < p->nfft; i++)
-		p->frame[i] = 0.0f;
-	for (int i = lo; i < hi; i++) {
-		float a = fabsf(p->frame[i]);
-		if (a > local_peak)
-			local_peak = a;
-	}
+	raw_peak = window_frame(x, p->window, p->frame, N, (float)mean);
+	/* p->frame[N..nfft) stays zero: the r2c transform preserves its input. */
+	local_peak = abs_peak(p->frame + lo, hi - lo);
 	float gpeak = global_peak(p, index, raw_peak);
 	double intensity = gpeak > 0.0f ? fmin(1.0, local_peak / gpeak) : 0.0;
 
@@ -421,17 +518,19 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 	double unvoiced = 2.0 - intensity / (p->silence / (1.0 + p->voicing));
 	sl->local[0] = p->voicing + (unvoiced > 0.0 ? unvoiced : 0.0);
 	if (local_peak == 0.0f) {
-		for (int i = 0; i <= p->ixmax; i++)
-			sl->r[i] = 0.0f;
+		for (int k = 0; k <= p->ixmax; k++)
+			sl->r[k] = 0.0f;
 		return;
 	}
 
 	autocorrelate(p);
 	float *r = sl->r;
+	normalise(p->ac, p->window_r, r, p->ixmax + 1);
 	r[0] = 1.0f;
-	for (int i = 1; i <= p->ixmax; i++)
-		r[i] = p->ac[i] / (p->ac[0] * p->window_r[i]);
 
+	/* Scores of the listed candidates, for replacing the weakest when the
+	 * list is full (computed from the stored float values, as before). */
+	double *score = p->score;
 	int last = p->max_lag < p->ixmax ? p->max_lag : p->ixmax;
 	int first = p->min_lag - 1 > 1 ? p->min_lag - 1 : 1;
 	for (int i = first + 1; i < last; i++) {
@@ -448,7 +547,7 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 		double s = r_at(p, r, i + shift);
 		if (s > 1.0)
 			s = 1.0 / s; /* high values from short windows: reflect (Praat) */
-		double score = s - p->octave * log2(p->f0_min / f);
+		double sc = s - p->octave * log2(p->f0_min / f);
 		int place;
 		if (sl->n < p->maxc) {
 			place = sl->n++;
@@ -456,18 +555,19 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 			double weakest = 2.0;
 			place = 0;
 			for (int k = 1; k < p->maxc; k++) {
-				double ks = sl->strength[k] - p->octave * log2(p->f0_min / sl->freq[k]);
-				if (ks < weakest) {
-					weakest = ks;
+				if (score[k] < weakest) {
+					weakest = score[k];
 					place = k;
 				}
 			}
-			if (score <= weakest)
+			if (sc <= weakest)
 				place = 0;
 		}
 		if (place) {
 			sl->freq[place] = (float)f;
 			sl->strength[place] = (float)s;
+			score[place] = (double)sl->strength[place] -
+				       p->octave * log2(p->f0_min / (double)sl->freq[place]);
 		}
 	}
 	for (int k = 1; k < sl->n; k++) {

@@ -70,6 +70,9 @@ struct vm_pitch {
 	fftwf_plan fwd, inv;
 	float *x;       /* N, raw window (when it wraps around the ring) */
 	double *score;  /* maxc: scores of the candidates being listed */
+	/* sinc interpolation: tap j's sign (-1)^j, and (-1)^j cos / (-1)^j sin
+	 * of j pi / SINC_HALF */
+	double taper_sign[2 * SINC_HALF], taper_c[2 * SINC_HALF], taper_s[2 * SINC_HALF];
 
 	/* sliding maximum of frame peaks (monotonic deque) */
 	float *dq_val;
@@ -218,6 +221,13 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	p->inv = fftwf_plan_dft_c2r_1d(p->nfft, p->spec, p->ac, FFTW_ESTIMATE);
 	if (!p->fwd || !p->inv)
 		goto fail;
+
+	for (int j = 0; j < 2 * SINC_HALF; j++) {
+		double sg = j % 2 ? -1.0 : 1.0;
+		p->taper_sign[j] = sg;
+		p->taper_c[j] = sg * cos(j * M_PI / SINC_HALF);
+		p->taper_s[j] = sg * sin(j * M_PI / SINC_HALF);
+	}
 
 	/* Hann window and its normalised autocorrelation (Boersma eq. 9). */
 	for (int i = 0; i < p->N; i++)
@@ -576,37 +586,56 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 	}
 }
 
-/* Windowed-sinc interpolation of r at fractional lag x.  sin(pi (x - k))
- * alternates in sign with k, and the Hann taper cos(pi d / SINC_HALF) is
- * advanced by rotation, so one sin and one sincos per call. */
+/* Windowed-sinc interpolation of r at fractional lag x, over the 2 SINC_HALF
+ * lags k0 .. k0 + 15 around it (k0 = floor(x) - SINC_HALF + 1; lags mirror
+ * at 0, and those beyond ixmax count as 0).  With d = x - k0 and
+ * theta = pi d / SINC_HALF, tap j has
+ *   sinc:  sin(pi (d - j)) / (pi (d - j)) = (-1)^j sin(pi d) / (pi (d - j)),
+ *   taper: 0.5 + 0.5 cos(theta - j pi / SINC_HALF),
+ * and sin(pi d) = sin(SINC_HALF theta) comes from theta's sincos by three
+ * complex squarings (SINC_HALF = 8): one sincos per call, and taps that do
+ * not depend on one another. */
+#define SINC_TAPS (2 * SINC_HALF)
+
 static double r_at(const struct vm_pitch *p, const float *r, double x)
 {
 	int i0 = (int)floor(x);
-	int k = i0 - SINC_HALF + 1;
-	double d = x - k;
+	int k0 = i0 - SINC_HALF + 1;
+	double d = x - k0;
 	double frac = x - i0;
 	if (frac < 1e-9 || frac > 1.0 - 1e-9) {
 		int kk = (int)lround(x);
 		kk = kk < 0 ? -kk : kk;
 		return kk > p->ixmax ? 0.0 : r[kk];
 	}
-	double sx = sin(M_PI * d); /* sign flips each step */
+	double rr[SINC_TAPS];
+	if (k0 >= 0 && k0 + SINC_TAPS - 1 <= p->ixmax) {
+		for (int j = 0; j < SINC_TAPS; j++)
+			rr[j] = r[k0 + j];
+	} else {
+		for (int j = 0; j < SINC_TAPS; j++) {
+			int kk = k0 + j < 0 ? -(k0 + j) : k0 + j;
+			rr[j] = kk <= p->ixmax ? r[kk] : 0.0;
+		}
+	}
 	double c, sn;
 	sincos(M_PI * d / SINC_HALF, &sn, &c);
-	const double cs = cos(M_PI / SINC_HALF), ss = sin(M_PI / SINC_HALF);
-	double acc = 0.0;
-	for (; k <= i0 + SINC_HALF; k++) {
-		int kk = k < 0 ? -k : k;
-		if (kk <= p->ixmax)
-			acc += r[kk] * (sx / (M_PI * d)) * (0.5 + 0.5 * c);
-		/* next k: d -= 1 */
-		sx = -sx;
-		d -= 1.0;
-		double c2 = c * cs + sn * ss, s2 = sn * cs - c * ss;
-		c = c2;
-		sn = s2;
+	double zr = c, zi = sn; /* (c + i sn)^8 */
+	for (int q = 0; q < 3; q++) {
+		double t = zr * zi;
+		zr = (zr - zi) * (zr + zi);
+		zi = t + t;
 	}
-	return acc;
+	const double sx = zi; /* sin(pi d) */
+	const double *ct = p->taper_c, *st = p->taper_s; /* (-1)^j cos, sin(j pi / 8) */
+	double acc[4] = {0};
+	for (int j = 0; j < SINC_TAPS; j += 4)
+		for (int l = 0; l < 4; l++) {
+			/* (-1)^j (0.5 + 0.5 cos(theta - j pi / 8)) */
+			double w = 0.5 * p->taper_sign[j + l] + 0.5 * (c * ct[j + l] + sn * st[j + l]);
+			acc[l] += rr[j + l] * w / (d - (j + l));
+		}
+	return ((acc[0] + acc[1]) + (acc[2] + acc[3])) * (sx / M_PI);
 }
 
 /* Golden-section search for the autocorrelation maximum near the candidate;

@@ -173,10 +173,18 @@ static bool conn_frame_pending(void *p)
 	return ((struct conn *)p)->frame_pending;
 }
 
+static void conn_pause(void *p, bool paused)
+{
+	struct conn *c = p;
+	if (!c->closing)
+		lws_rx_flow_control(c->wsi, paused ? 0 : 1);
+}
+
 static const struct vm_session_ops session_ops = {
 	.send = conn_send,
 	.close = conn_close,
 	.frame_pending = conn_frame_pending,
+	.pause = conn_pause,
 };
 
 /* Writes one queued message; returns -1 to close the connection. */
@@ -530,11 +538,22 @@ static void on_tick(void)
 #ifdef VM_HAVE_PORTAUDIO
 	poll_capture(t0);
 #endif
-	for (size_t i = 0; i < srv.n_sessions; i++)
-		vm_session_tick(srv.sessions[i], tick_ns);
+	/* Each frame is made from all the audio received for it, analysed
+	 * just before, while the tick is within half its period; past that
+	 * (an overloaded daemon) frames keep their time and use what has been
+	 * analysed, and producers whose audio waits are paused (TCP slows them
+	 * down) until it is. */
+	int64_t budget_end = t0 + srv.tick_period_ns / 2;
+	bool in_budget = true;
+	for (size_t i = 0; i < srv.n_sessions; i++) {
+		if (vm_session_tick_ex(srv.sessions[i], tick_ns, in_budget) && in_budget &&
+		    now_ns() > budget_end)
+			in_budget = false;
+	}
+	if (!in_budget)
+		vm_metrics.ticks_over_budget++;
 	/* The frames are out: now the audio that came in since, within half a
 	 * tick; what is left waits for its session's next frame or tick. */
-	int64_t budget_end = t0 + srv.tick_period_ns / 2;
 	size_t n = srv.n_sessions;
 	for (size_t k = 0; k < n; k++) {
 		if (vm_session_analyse(srv.sessions[(srv.analyse_from + k) % n]) &&

@@ -29,7 +29,10 @@
 #define AUDIO_CHUNK 1024
 #define MAX_ITEM_ERRORS 8
 #define CONTROL_MAX 1024
-#define PENDING_SAMPLES 2048 /* realtime audio received, not yet analysed */
+/* Realtime audio received and not yet analysed, in bytes; the producer is
+ * paused while less than PENDING_ROOM is free (one receive of the server). */
+#define PENDING_BYTES 16384
+#define PENDING_ROOM 4096
 
 enum state { IDLE, RUNNING, ENDING };
 enum encoding { S16LE, F32LE };
@@ -75,8 +78,9 @@ struct vm_session {
 		int16_t s16[AUDIO_CHUNK];
 		float f32[AUDIO_CHUNK];
 	} conv;
-	uint8_t *pending;   /* PENDING_SAMPLES samples as received */
+	uint8_t *pending;   /* PENDING_BYTES of samples as received */
 	size_t pending_len; /* bytes */
+	void *paused;       /* the producer, while it is paused */
 
 	/* log rate limit */
 	int64_t log_window_ns;
@@ -158,7 +162,7 @@ struct vm_session *vm_session_new(const char *id, const struct vm_session_config
 	s->cons = calloc(c->max_clients ? c->max_clients : 1, sizeof *s->cons);
 	s->frame_cap = vm_output_frame_max(VM_MAX_VISEMES);
 	s->frame_msg = malloc(s->frame_cap);
-	s->pending = malloc(PENDING_SAMPLES * sizeof(float));
+	s->pending = malloc(PENDING_BYTES);
 	s->weights = calloc(VM_MAX_VISEMES, sizeof *s->weights);
 	if (!s->cons || !s->frame_msg || !s->weights || !s->pending) {
 		vm_session_free(s);
@@ -223,6 +227,8 @@ static void send_ready(struct vm_session *s, void *conn)
 	send_control(s, conn, buf, n);
 }
 
+static void set_paused(struct vm_session *s, void *conn);
+
 static double duration_s(const struct vm_session *s)
 {
 	return (double)s->samples / s->rate;
@@ -235,6 +241,8 @@ static void finish_utterance(struct vm_session *s, const char *reason)
 			 "{\"type\":\"ended\",\"frames\":%llu,\"duration_s\":%.6f,\"reason\":\"%s\"}",
 			 (unsigned long long)s->frames, duration_s(s), reason);
 	broadcast(s, buf, (size_t)n);
+	set_paused(s, NULL);
+	s->pending_len = 0;
 	s->state = IDLE;
 	s->producer = NULL;
 	s->have_t0 = false;
@@ -297,6 +305,11 @@ static void pump(struct vm_session *s)
 
 int vm_session_tick(struct vm_session *s, int64_t now)
 {
+	return vm_session_tick_ex(s, now, true);
+}
+
+int vm_session_tick_ex(struct vm_session *s, int64_t now, bool analyse_first)
+{
 	if (s->state == IDLE)
 		return 0;
 	log_now = now;
@@ -332,7 +345,8 @@ int vm_session_tick(struct vm_session *s, int64_t now)
 		finish_utterance(s, s->end_reason);
 		return 0;
 	}
-	vm_session_analyse(s); /* everything received counts for this frame */
+	if (analyse_first)
+		vm_session_analyse(s); /* everything received counts for this frame */
 	produce(s, s->next_k++);
 	if (complete(s))
 		finish_utterance(s, s->end_reason);
@@ -376,6 +390,8 @@ void vm_session_detach(struct vm_session *s, void *conn, int64_t now)
 		s->cons[i] = s->cons[--s->n_cons];
 		break;
 	}
+	if (s->paused == conn)
+		s->paused = NULL; /* it is gone: nothing to resume */
 	if (s->producer == conn) {
 		s->producer = NULL;
 		if (s->state == RUNNING)
@@ -782,8 +798,20 @@ static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_sam
 	}
 }
 
+static void set_paused(struct vm_session *s, void *conn)
+{
+	if (s->paused == conn)
+		return;
+	if (s->cfg.ops->pause && s->paused)
+		s->cfg.ops->pause(s->paused, false);
+	s->paused = conn;
+	if (s->cfg.ops->pause && conn)
+		s->cfg.ops->pause(conn, true);
+}
+
 size_t vm_session_analyse(struct vm_session *s)
 {
+	set_paused(s, NULL);
 	if (!s->pending_len)
 		return 0;
 	size_t n = s->pending_len / (s->enc == S16LE ? 2 : 4);
@@ -798,9 +826,11 @@ static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_sample
 {
 	size_t width = s->enc == S16LE ? 2 : 4, bytes = n_samples * width;
 	s->samples += n_samples;
-	if (!s->asap && s->pending_len + bytes <= PENDING_SAMPLES * width) {
+	if (!s->asap && s->pending_len + bytes <= PENDING_BYTES) {
 		memcpy(s->pending + s->pending_len, p, bytes);
 		s->pending_len += bytes;
+		if (PENDING_BYTES - s->pending_len < PENDING_ROOM && s->producer)
+			set_paused(s, s->producer); /* until the tick has analysed it */
 		return;
 	}
 	vm_session_analyse(s);

@@ -32,6 +32,9 @@ struct vm_session_ops {
 	void (*close)(void *conn);
 	/* True while conn still holds an unsent frame (asap pacing waits). */
 	bool (*frame_pending)(void *conn);
+	/* Optional: stop (true) or resume (false) reading from conn, while
+	 * the audio it sent waits to be analysed (TCP then slows it down). */
+	void (*pause)(void *conn, bool paused);
 };
 
 struct vm_session_config {
@@ -81,6 +84,9 @@ void vm_session_error(struct vm_session *s, void *conn, enum vm_error_code e,
  * analysed here, just before the frame that needs it, or by
  * vm_session_analyse(). */
 int vm_session_tick(struct vm_session *s, int64_t now_ns);
+/* The same; with analyse_first false the frame is made from what has been
+ * analysed so far (an overloaded server keeps its clock). */
+int vm_session_tick_ex(struct vm_session *s, int64_t now_ns, bool analyse_first);
 /* Analyses the audio received and not yet analysed (the server calls it
  * after a tick's frames are out, so that ingest never delays them).
  * Returns the number of samples analysed. */

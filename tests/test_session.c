@@ -29,6 +29,7 @@ struct fake {
 	int n;
 	bool closed;
 	bool busy; /* pretend the frame slot is still full */
+	bool paused; /* the session asked to stop reading from it */
 };
 
 static void fake_send(void *conn, const char *msg, size_t len, enum vm_send_kind kind)
@@ -51,7 +52,14 @@ static bool fake_pending(void *conn)
 	return ((struct fake *)conn)->busy;
 }
 
-static const struct vm_session_ops ops = {fake_send, fake_close, fake_pending};
+static void fake_pause(void *conn, bool paused)
+{
+	((struct fake *)conn)->paused = paused;
+}
+
+static const struct vm_session_ops ops = {
+	.send = fake_send, .close = fake_close, .frame_pending = fake_pending, .pause = fake_pause,
+};
 
 static void fake_clear(struct fake *f)
 {
@@ -399,6 +407,53 @@ static void test_realtime_pacing(void **state)
 	fake_clear(&a);
 }
 
+/* Realtime audio in small messages waits for the tick; the producer is
+ * paused when the pending buffer is nearly full and resumed once analysed;
+ * streamed in 20 ms messages, paced ticks give the offline frames. */
+static void test_realtime_audio_waits_for_the_tick(void **state)
+{
+	char **ref;
+	int nref = reference(&ref);
+	struct vm_session *s = session(4);
+	struct fake a = {0};
+	vm_session_attach(s, &a, 1);
+	int64_t t0 = 50 * NS;
+	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\"}", t0);
+	text(s, &a, hello, t0);
+	size_t n;
+	int16_t *pcm = tone_pcm(&n);
+	/* 12 160 bytes: room for one more receive of 4 KiB, still reading */
+	for (int i = 0; i < 19; i++)
+		vm_session_audio(s, &a, pcm + 320 * i, 640, true, true, t0);
+	assert_false(a.paused);
+	vm_session_audio(s, &a, pcm + 320 * 19, 640, true, true, t0);
+	assert_true(a.paused);
+	assert_int_equal(vm_session_analyse(s), 20 * 320);
+	assert_false(a.paused);
+	assert_int_equal(vm_session_analyse(s), 0);
+	/* the rest in real time, 20 ms a message, ticks at 240 Hz in between */
+	size_t sent = 20 * 320;
+	for (int64_t tick = 0; tick < 240 * 2; tick++) {
+		int64_t now = t0 + tick * NS / 240;
+		while (sent < n && (int64_t)sent * NS / 16000 <= now - t0) {
+			vm_session_audio(s, &a, pcm + sent, 640, true, true, now);
+			sent += 320;
+		}
+		if (sent >= n && tick == 240)
+			text(s, &a, "{\"type\":\"end\"}", now);
+		vm_session_tick(s, now);
+		if (tick % 3 == 0)
+			vm_session_analyse(s);
+	}
+	compare_frames(&a, ref, nref);
+	for (int i = 0; i < nref; i++)
+		free(ref[i]);
+	free(ref);
+	free(pcm);
+	vm_session_free(s);
+	fake_clear(&a);
+}
+
 static void test_realtime_skips_missed_ticks(void **state)
 {
 	struct vm_session *s = session(4);
@@ -626,6 +681,7 @@ int main(void)
 		cmocka_unit_test(test_asap_equals_render),
 		cmocka_unit_test(test_asap_waits_for_consumers),
 		cmocka_unit_test(test_realtime_pacing),
+		cmocka_unit_test(test_realtime_audio_waits_for_the_tick),
 		cmocka_unit_test(test_realtime_skips_missed_ticks),
 		cmocka_unit_test(test_audio_fragments_and_odd_length),
 		cmocka_unit_test(test_phoneme_errors_keep_the_good),

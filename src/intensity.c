@@ -9,16 +9,35 @@
  * (2e-5)^2.  Digital silence reads -300 dB, as in Praat.
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 
 #include "intensity.h"
 
+/* The Kaiser window of one (sample rate, pitch floor), shared by all the
+ * analysers of that configuration: computed by the first vm_intensity_new(),
+ * freed with the last vm_intensity_free(), the list guarded by a mutex
+ * that only those two take. */
+struct kaiser {
+	struct kaiser *next;
+	int refs;
+	double sample_rate_hz, f0_min_hz; /* key */
+	int64_t half;
+	size_t len;
+	float *window; /* len */
+	double sum_w;
+};
+
+static pthread_mutex_t kaiser_lock = PTHREAD_MUTEX_INITIALIZER;
+static struct kaiser *kaiser_list;
+
 struct vm_intensity {
 	int64_t half;   /* samples on each side of the centre */
 	size_t len;     /* 2 * half + 1 */
-	float *window;  /* len */
+	const float *window; /* len (shared) */
 	double sum_w;
-	float *scratch; /* len */
+	struct kaiser *k;
+	float *scratch; /* len, for a window that wraps around the ring */
 };
 
 /* Modified Bessel function of the first kind, order 0, by its power series
@@ -35,29 +54,87 @@ static double bessel_i0(double x)
 	return sum;
 }
 
+static struct kaiser *kaiser_create(double sample_rate_hz, double f0_min_hz)
+{
+	struct kaiser *k = calloc(1, sizeof *k);
+	if (!k)
+		return NULL;
+	k->sample_rate_hz = sample_rate_hz;
+	k->f0_min_hz = f0_min_hz;
+	double half_s = 0.5 * 6.4 / f0_min_hz;
+	k->half = (int64_t)floor(half_s * sample_rate_hz);
+	k->len = (size_t)(2 * k->half + 1);
+	k->window = malloc(k->len * sizeof *k->window);
+	if (!k->window) {
+		free(k);
+		return NULL;
+	}
+	const double beta = 2.0 * M_PI * M_PI + 0.5;
+	double norm = bessel_i0(beta);
+	k->sum_w = 0.0;
+	for (int64_t i = -k->half; i <= k->half; i++) {
+		double x = (double)i / sample_rate_hz / half_s;
+		double root = 1.0 - x * x;
+		double w = root <= 0.0 ? 0.0 : bessel_i0(beta * sqrt(root)) / norm;
+		k->window[i + k->half] = (float)w;
+		k->sum_w += (float)w;
+	}
+	return k;
+}
+
+static struct kaiser *kaiser_get(double sample_rate_hz, double f0_min_hz)
+{
+	pthread_mutex_lock(&kaiser_lock);
+	struct kaiser *k = kaiser_list;
+	while (k && !(k->sample_rate_hz == sample_rate_hz && k->f0_min_hz == f0_min_hz))
+		k = k->next;
+	if (!k) {
+		k = kaiser_create(sample_rate_hz, f0_min_hz);
+		if (k) {
+			k->next = kaiser_list;
+			kaiser_list = k;
+		}
+	}
+	if (k)
+		k->refs++;
+	pthread_mutex_unlock(&kaiser_lock);
+	return k;
+}
+
+static void kaiser_put(struct kaiser *k)
+{
+	if (!k)
+		return;
+	pthread_mutex_lock(&kaiser_lock);
+	if (--k->refs == 0) {
+		struct kaiser **pp = &kaiser_list;
+		while (*pp != k)
+			pp = &(*pp)->next;
+		*pp = k->next;
+		free(k->window);
+		free(k);
+	}
+	pthread_mutex_unlock(&kaiser_lock);
+}
+
 struct vm_intensity *vm_intensity_new(double sample_rate_hz, double f0_min_hz)
 {
 	struct vm_intensity *in = calloc(1, sizeof *in);
 	if (!in)
 		return NULL;
-	double half_s = 0.5 * 6.4 / f0_min_hz;
-	in->half = (int64_t)floor(half_s * sample_rate_hz);
-	in->len = (size_t)(2 * in->half + 1);
-	in->window = malloc(in->len * sizeof *in->window);
-	in->scratch = malloc(in->len * sizeof *in->scratch);
-	if (!in->window || !in->scratch) {
-		vm_intensity_free(in);
+	in->k = kaiser_get(sample_rate_hz, f0_min_hz);
+	if (!in->k) {
+		free(in);
 		return NULL;
 	}
-	const double beta = 2.0 * M_PI * M_PI + 0.5;
-	double norm = bessel_i0(beta);
-	in->sum_w = 0.0;
-	for (int64_t i = -in->half; i <= in->half; i++) {
-		double x = (double)i / sample_rate_hz / half_s;
-		double root = 1.0 - x * x;
-		double w = root <= 0.0 ? 0.0 : bessel_i0(beta * sqrt(root)) / norm;
-		in->window[i + in->half] = (float)w;
-		in->sum_w += (float)w;
+	in->half = in->k->half;
+	in->len = in->k->len;
+	in->window = in->k->window;
+	in->sum_w = in->k->sum_w;
+	in->scratch = malloc(in->len * sizeof *in->scratch);
+	if (!in->scratch) {
+		vm_intensity_free(in);
+		return NULL;
 	}
 	return in;
 }
@@ -66,7 +143,7 @@ void vm_intensity_free(struct vm_intensity *in)
 {
 	if (!in)
 		return;
-	free(in->window);
+	kaiser_put(in->k);
 	free(in->scratch);
 	free(in);
 }

@@ -26,6 +26,7 @@
  */
 #include <fftw3.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -54,20 +55,20 @@ struct vm_pitch {
 
 	/* decimation */
 	int K;          /* FIR half length */
-	float *fir;     /* 2K + 1 taps */
+	struct pitch_tables *tab; /* shared constant tables and FFT plans */
+	const float *fir;  /* 2K + 1 taps (tab) */
 	float *feed_x;  /* D polyphase components of the FIR input */
 	size_t phase_len; /* floats per component */
-	size_t *tap_at; /* 2K + 1: where tap k reads, (t % D) * phase_len + t / D, t = 2K - k */
+	const size_t *tap_at; /* 2K + 1: where tap k reads (tab) */
 	struct vm_history dec;
 
 	/* autocorrelation */
 	int N, half, nfft, period, halfperiod, min_lag, max_lag, ixmax;
-	float *window;  /* N */
-	float *window_r;/* normalised window autocorrelation, 0..ixmax */
+	const float *window;   /* N (tab) */
+	const float *window_r; /* normalised window autocorrelation, 0..ixmax (tab) */
 	float *frame;   /* nfft, FFT input */
 	float *ac;      /* nfft, inverse FFT output */
 	fftwf_complex *spec;
-	fftwf_plan fwd, inv;
 	float *x;       /* N, raw window (when it wraps around the ring) */
 	double *score;  /* maxc: scores of the candidates being listed */
 	/* sinc interpolation: tap j's sign (-1)^j, and (-1)^j cos / (-1)^j sin
@@ -102,16 +103,159 @@ static void *xcalloc(size_t n, size_t size, int *failed)
 	return p;
 }
 
-/* p->ac = autocorrelation of p->frame, through the power spectrum. */
+/* Constant tables, computed once per (sample rate, pitch floor) -- all that
+ * they depend on -- and shared by the analysers of that configuration: the
+ * decimation filter, the Hann window and its autocorrelation, and the FFT
+ * plans (executed on each analyser's own arrays, which fftwf_malloc aligns
+ * as the planning arrays were).  The list is guarded by a mutex taken only
+ * by vm_pitch_new() and vm_pitch_free(); FFTW's planner is called under it
+ * too. */
+struct pitch_tables {
+	struct pitch_tables *next;
+	int refs;
+	double sample_rate_hz, f0_min_hz; /* key */
+	float *fir;       /* 2K + 1 */
+	size_t *tap_at;   /* 2K + 1: (t % D) * phase_len + t / D, t = 2K - k */
+	float *window;    /* N */
+	float *window_r;  /* ixmax + 1 */
+	fftwf_plan fwd, inv;
+};
+
+static pthread_mutex_t tables_lock = PTHREAD_MUTEX_INITIALIZER;
+static struct pitch_tables *tables_list;
+
+/* ac = autocorrelation of frame, through the power spectrum (spec is
+ * scratch). */
+static void autocorrelate_with(const struct pitch_tables *t, int nfft, float *frame,
+			       fftwf_complex *spec, float *ac)
+{
+	fftwf_execute_dft_r2c(t->fwd, frame, spec);
+	for (int i = 0; i <= nfft / 2; i++) {
+		float re = spec[i][0], im = spec[i][1];
+		spec[i][0] = re * re + im * im;
+		spec[i][1] = 0.0f;
+	}
+	fftwf_execute_dft_c2r(t->inv, spec, ac);
+}
+
+/* p->ac = autocorrelation of p->frame. */
 static void autocorrelate(struct vm_pitch *p)
 {
-	fftwf_execute(p->fwd);
-	for (int i = 0; i <= p->nfft / 2; i++) {
-		float re = p->spec[i][0], im = p->spec[i][1];
-		p->spec[i][0] = re * re + im * im;
-		p->spec[i][1] = 0.0f;
+	autocorrelate_with(p->tab, p->nfft, p->frame, p->spec, p->ac);
+}
+
+static void tables_destroy(struct pitch_tables *t)
+{
+	if (t->fwd)
+		fftwf_destroy_plan(t->fwd);
+	if (t->inv)
+		fftwf_destroy_plan(t->inv);
+	free(t->fir);
+	free(t->tap_at);
+	free(t->window);
+	free(t->window_r);
+	free(t);
+}
+
+/* Computes the tables for p's geometry.  NULL on ENOMEM. */
+static struct pitch_tables *tables_create(const struct vm_pitch *p,
+					  const struct vm_analyser_config *c)
+{
+	struct pitch_tables *t = calloc(1, sizeof *t);
+	if (!t)
+		return NULL;
+	int failed = 0;
+	t->sample_rate_hz = c->sample_rate_hz;
+	t->f0_min_hz = c->f0_min_hz;
+	t->fir = xcalloc((size_t)(2 * p->K + 1), sizeof *t->fir, &failed);
+	t->tap_at = xcalloc((size_t)(2 * p->K + 1), sizeof *t->tap_at, &failed);
+	t->window = xcalloc((size_t)p->N, sizeof(float), &failed);
+	t->window_r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
+	float *frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
+	float *ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
+	fftwf_complex *spec = fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
+	if (failed || !frame || !ac || !spec)
+		goto fail;
+	t->fwd = fftwf_plan_dft_r2c_1d(p->nfft, frame, spec, FFTW_ESTIMATE);
+	t->inv = fftwf_plan_dft_c2r_1d(p->nfft, spec, ac, FFTW_ESTIMATE);
+	if (!t->fwd || !t->inv)
+		goto fail;
+
+	/* Decimation filter: Blackman-windowed sinc, cut-off at 90 % of the new
+	 * Nyquist frequency, unity gain at DC. */
+	for (int k = 0; k <= 2 * p->K; k++) {
+		int tt = 2 * p->K - k;
+		t->tap_at[k] = (size_t)(tt % p->D) * p->phase_len + (size_t)(tt / p->D);
 	}
-	fftwf_execute(p->inv);
+	if (p->D == 1) {
+		t->fir[0] = 1.0f;
+	} else {
+		double fc = 0.45 / p->D, sum = 0.0;
+		for (int k = -p->K; k <= p->K; k++) {
+			double w = 0.42 + 0.5 * cos(M_PI * k / (p->K + 1)) +
+				   0.08 * cos(2.0 * M_PI * k / (p->K + 1));
+			double h = 2.0 * fc * sinc(2.0 * fc * k) * w;
+			t->fir[k + p->K] = (float)h;
+			sum += h;
+		}
+		for (int k = 0; k <= 2 * p->K; k++)
+			t->fir[k] = (float)(t->fir[k] / sum);
+	}
+
+	/* Hann window and its normalised autocorrelation (Boersma eq. 9). */
+	for (int i = 0; i < p->N; i++)
+		t->window[i] = (float)(0.5 - 0.5 * cos((i + 1) * 2.0 * M_PI / (p->N + 1)));
+	for (int i = 0; i < p->nfft; i++)
+		frame[i] = i < p->N ? t->window[i] : 0.0f;
+	autocorrelate_with(t, p->nfft, frame, spec, ac);
+	for (int i = 0; i <= p->ixmax; i++)
+		t->window_r[i] = ac[i] / ac[0];
+	fftwf_free(frame);
+	fftwf_free(ac);
+	fftwf_free(spec);
+	return t;
+fail:
+	fftwf_free(frame);
+	fftwf_free(ac);
+	fftwf_free(spec);
+	tables_destroy(t);
+	return NULL;
+}
+
+/* The shared tables for p's configuration, created on first use. */
+static struct pitch_tables *tables_get(const struct vm_pitch *p,
+				       const struct vm_analyser_config *c)
+{
+	pthread_mutex_lock(&tables_lock);
+	struct pitch_tables *t = tables_list;
+	while (t && !(t->sample_rate_hz == c->sample_rate_hz && t->f0_min_hz == c->f0_min_hz))
+		t = t->next;
+	if (!t) {
+		t = tables_create(p, c);
+		if (t) {
+			t->next = tables_list;
+			tables_list = t;
+		}
+	}
+	if (t)
+		t->refs++;
+	pthread_mutex_unlock(&tables_lock);
+	return t;
+}
+
+static void tables_put(struct pitch_tables *t)
+{
+	if (!t)
+		return;
+	pthread_mutex_lock(&tables_lock);
+	if (--t->refs == 0) {
+		struct pitch_tables **pp = &tables_list;
+		while (*pp != t)
+			pp = &(*pp)->next;
+		*pp = t->next;
+		tables_destroy(t);
+	}
+	pthread_mutex_unlock(&tables_lock);
 }
 
 struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
@@ -141,33 +285,12 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	if (p->peak_frames < 1)
 		p->peak_frames = 1;
 
-	/* Decimation filter: Blackman-windowed sinc, cut-off at 90 % of the new
-	 * Nyquist frequency, unity gain at DC. */
+	/* Decimation: 2K + 1 taps (see tables_create()). */
 	p->K = p->D == 1 ? 0 : 8 * p->D;
-	p->fir = xcalloc((size_t)(2 * p->K + 1), sizeof *p->fir, &failed);
 	p->phase_len = (size_t)FEED_BLOCK + (size_t)(2 * p->K / p->D) + 16;
 	p->feed_x = xcalloc(p->phase_len * (size_t)p->D, sizeof(float), &failed);
-	p->tap_at = xcalloc((size_t)(2 * p->K + 1), sizeof *p->tap_at, &failed);
 	if (failed)
 		goto fail;
-	for (int k = 0; k <= 2 * p->K; k++) {
-		int t = 2 * p->K - k;
-		p->tap_at[k] = (size_t)(t % p->D) * p->phase_len + (size_t)(t / p->D);
-	}
-	if (p->D == 1) {
-		p->fir[0] = 1.0f;
-	} else {
-		double fc = 0.45 / p->D, sum = 0.0;
-		for (int k = -p->K; k <= p->K; k++) {
-			double w = 0.42 + 0.5 * cos(M_PI * k / (p->K + 1)) +
-				   0.08 * cos(2.0 * M_PI * k / (p->K + 1));
-			double h = 2.0 * fc * sinc(2.0 * fc * k) * w;
-			p->fir[k + p->K] = (float)h;
-			sum += h;
-		}
-		for (int k = 0; k <= 2 * p->K; k++)
-			p->fir[k] = (float)(p->fir[k] / sum);
-	}
 
 	/* Window geometry as in Praat: an even number of samples spanning
 	 * three periods of the pitch floor. */
@@ -190,8 +313,6 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	size_t dec_cap = vm_pow2_ceil((size_t)(4 * p->N + 4 * FEED_BLOCK));
 	p->dec.buf = xcalloc(dec_cap, sizeof(float), &failed);
 	p->dec.mask = dec_cap - 1;
-	p->window = xcalloc((size_t)p->N, sizeof(float), &failed);
-	p->window_r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
 	p->x = xcalloc((size_t)p->N, sizeof(float), &failed);
 	p->score = xcalloc((size_t)p->maxc, sizeof(double), &failed);
 	p->dq_cap = p->peak_frames + 1;
@@ -217,10 +338,17 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	p->spec = fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
 	if (failed || !p->frame || !p->ac || !p->spec)
 		goto fail;
-	p->fwd = fftwf_plan_dft_r2c_1d(p->nfft, p->frame, p->spec, FFTW_ESTIMATE);
-	p->inv = fftwf_plan_dft_c2r_1d(p->nfft, p->spec, p->ac, FFTW_ESTIMATE);
-	if (!p->fwd || !p->inv)
+	p->tab = tables_get(p, c);
+	if (!p->tab)
 		goto fail;
+	p->fir = p->tab->fir;
+	p->tap_at = p->tab->tap_at;
+	p->window = p->tab->window;
+	p->window_r = p->tab->window_r;
+	/* The zero padding of the FFT input is written once: the r2c
+	 * transform preserves its input. */
+	for (int i = 0; i < p->nfft; i++)
+		p->frame[i] = 0.0f;
 
 	for (int j = 0; j < 2 * SINC_HALF; j++) {
 		double sg = j % 2 ? -1.0 : 1.0;
@@ -228,15 +356,6 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 		p->taper_c[j] = sg * cos(j * M_PI / SINC_HALF);
 		p->taper_s[j] = sg * sin(j * M_PI / SINC_HALF);
 	}
-
-	/* Hann window and its normalised autocorrelation (Boersma eq. 9). */
-	for (int i = 0; i < p->N; i++)
-		p->window[i] = (float)(0.5 - 0.5 * cos((i + 1) * 2.0 * M_PI / (p->N + 1)));
-	for (int i = 0; i < p->nfft; i++)
-		p->frame[i] = i < p->N ? p->window[i] : 0.0f;
-	autocorrelate(p);
-	for (int i = 0; i <= p->ixmax; i++)
-		p->window_r[i] = p->ac[i] / p->ac[0];
 
 	vm_pitch_reset(p);
 	return p;
@@ -249,10 +368,7 @@ void vm_pitch_free(struct vm_pitch *p)
 {
 	if (!p)
 		return;
-	if (p->fwd)
-		fftwf_destroy_plan(p->fwd);
-	if (p->inv)
-		fftwf_destroy_plan(p->inv);
+	tables_put(p->tab);
 	fftwf_free(p->frame);
 	fftwf_free(p->ac);
 	fftwf_free(p->spec);
@@ -274,12 +390,8 @@ void vm_pitch_free(struct vm_pitch *p)
 	free(p->dq_idx);
 	free(p->x);
 	free(p->score);
-	free(p->window);
-	free(p->window_r);
 	free(p->dec.buf);
-	free(p->fir);
 	free(p->feed_x);
-	free(p->tap_at);
 	free(p);
 }
 

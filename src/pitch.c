@@ -76,13 +76,15 @@ struct vm_pitch {
 	double taper_sign[2 * SINC_HALF], taper_c[2 * SINC_HALF], taper_s[2 * SINC_HALF];
 
 	/* sliding maximum of frame peaks (monotonic deque) */
-	float *dq_val;
-	int64_t *dq_idx;
-	int64_t dq_cap, dq_head, dq_tail;
+	struct dq_entry {
+		int64_t idx;
+		float val;
+	} *dq;
+	int64_t dq_mask, dq_head, dq_tail; /* capacity: a power of two > peak_frames */
 
 	/* path finder */
 	struct slot *slots;
-	int nslots;
+	int nslots;        /* a power of two >= lag + 2 */
 	int64_t n_frames;  /* frames analysed */
 	int64_t n_decided; /* frames decided */
 	int *trace;        /* lag + 1 */
@@ -315,23 +317,49 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	p->dec.mask = dec_cap - 1;
 	p->x = xcalloc((size_t)p->N, sizeof(float), &failed);
 	p->score = xcalloc((size_t)p->maxc, sizeof(double), &failed);
-	p->dq_cap = p->peak_frames + 1;
-	p->dq_val = xcalloc((size_t)p->dq_cap, sizeof(float), &failed);
-	p->dq_idx = xcalloc((size_t)p->dq_cap, sizeof(int64_t), &failed);
-	p->nslots = p->lag + 2;
+	size_t dq_cap = vm_pow2_ceil((size_t)p->peak_frames + 1);
+	p->dq = xcalloc(dq_cap, sizeof *p->dq, &failed);
+	p->dq_mask = (int64_t)dq_cap - 1;
+	p->nslots = (int)vm_pow2_ceil((size_t)p->lag + 2);
 	p->slots = xcalloc((size_t)p->nslots, sizeof(struct slot), &failed);
 	p->trace = xcalloc((size_t)p->lag + 1, sizeof(int), &failed);
 	if (failed)
 		goto fail;
-	for (int s = 0; s < p->nslots; s++) {
-		struct slot *sl = &p->slots[s];
-		sl->freq = xcalloc((size_t)p->maxc, sizeof(float), &failed);
-		sl->strength = xcalloc((size_t)p->maxc, sizeof(float), &failed);
-		sl->logf = xcalloc((size_t)p->maxc, sizeof(double), &failed);
-		sl->local = xcalloc((size_t)p->maxc, sizeof(double), &failed);
-		sl->cum = xcalloc((size_t)p->maxc, sizeof(double), &failed);
-		sl->psi = xcalloc((size_t)p->maxc, sizeof(int), &failed);
-		sl->r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
+	/* The slots' arrays, one block per kind (contiguous over the slots,
+	 * for the path finder's trace-back). */
+	{
+		size_t n = (size_t)p->nslots * (size_t)p->maxc;
+		size_t nr = (size_t)p->nslots * ((size_t)p->ixmax + 1);
+		float *freq = xcalloc(n, sizeof(float), &failed);
+		float *strength = xcalloc(n, sizeof(float), &failed);
+		double *logf = xcalloc(n, sizeof(double), &failed);
+		double *local = xcalloc(n, sizeof(double), &failed);
+		double *cum = xcalloc(n, sizeof(double), &failed);
+		int *psi = xcalloc(n, sizeof(int), &failed);
+		float *r = xcalloc(nr, sizeof(float), &failed);
+		for (int s = 0; s < p->nslots; s++) {
+			struct slot *sl = &p->slots[s];
+			size_t o = (size_t)s * (size_t)p->maxc;
+			sl->freq = freq + o;
+			sl->strength = strength + o;
+			sl->logf = logf + o;
+			sl->local = local + o;
+			sl->cum = cum + o;
+			sl->psi = psi + o;
+			sl->r = r + (size_t)s * ((size_t)p->ixmax + 1);
+		}
+		if (failed) { /* vm_pitch_free() frees the blocks through slot 0 */
+			free(freq);
+			free(strength);
+			free(logf);
+			free(local);
+			free(cum);
+			free(psi);
+			free(r);
+			for (int s = 0; s < p->nslots; s++)
+				p->slots[s] = (struct slot){0};
+			goto fail;
+		}
 	}
 	p->frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
 	p->ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
@@ -373,21 +401,18 @@ void vm_pitch_free(struct vm_pitch *p)
 	fftwf_free(p->ac);
 	fftwf_free(p->spec);
 	if (p->slots) {
-		for (int s = 0; s < p->nslots; s++) {
-			struct slot *sl = &p->slots[s];
-			free(sl->freq);
-			free(sl->strength);
-			free(sl->logf);
-			free(sl->local);
-			free(sl->cum);
-			free(sl->psi);
-			free(sl->r);
-		}
+		struct slot *sl = &p->slots[0];
+		free(sl->freq);
+		free(sl->strength);
+		free(sl->logf);
+		free(sl->local);
+		free(sl->cum);
+		free(sl->psi);
+		free(sl->r);
 	}
 	free(p->slots);
 	free(p->trace);
-	free(p->dq_val);
-	free(p->dq_idx);
+	free(p->dq);
 	free(p->x);
 	free(p->score);
 	free(p->dec.buf);
@@ -493,14 +518,15 @@ bool vm_pitch_can_analyse(const struct vm_pitch *p, int64_t centre)
 /* Sliding maximum of the per-frame peaks over the last peak_frames frames. */
 static float global_peak(struct vm_pitch *p, int64_t frame, float peak)
 {
-	while (p->dq_tail > p->dq_head && p->dq_val[(p->dq_tail - 1) % p->dq_cap] <= peak)
+	struct dq_entry *q = p->dq;
+	const int64_t m = p->dq_mask;
+	while (p->dq_tail > p->dq_head && q[(p->dq_tail - 1) & m].val <= peak)
 		p->dq_tail--;
-	p->dq_val[p->dq_tail % p->dq_cap] = peak;
-	p->dq_idx[p->dq_tail % p->dq_cap] = frame;
+	q[p->dq_tail & m] = (struct dq_entry){.idx = frame, .val = peak};
 	p->dq_tail++;
-	while (p->dq_idx[p->dq_head % p->dq_cap] <= frame - p->peak_frames)
+	while (q[p->dq_head & m].idx <= frame - p->peak_frames)
 		p->dq_head++;
-	return p->dq_val[p->dq_head % p->dq_cap];
+	return q[p->dq_head & m].val;
 }
 
 static double r_at(const struct vm_pitch *p, const float *r, double x);
@@ -785,7 +811,7 @@ static double refine(const struct vm_pitch *p, const float *r, double f, float *
 
 static struct slot *slot_of(struct vm_pitch *p, int64_t frame)
 {
-	return &p->slots[frame % p->nslots];
+	return &p->slots[frame & (p->nslots - 1)];
 }
 
 static int best_of(const struct slot *sl)

@@ -730,9 +730,11 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
  * theta = pi d / SINC_HALF, tap j has
  *   sinc:  sin(pi (d - j)) / (pi (d - j)) = (-1)^j sin(pi d) / (pi (d - j)),
  *   taper: 0.5 + 0.5 cos(theta - j pi / SINC_HALF),
- * and sin(pi d) = sin(SINC_HALF theta) comes from theta's sincos by three
- * complex squarings (SINC_HALF = 8): one sincos per call, and taps that do
- * not depend on one another. */
+ * and sin(pi d) = sin(SINC_HALF theta) comes from theta's cosine and sine by
+ * three complex squarings (SINC_HALF = 8), so the taps do not depend on one
+ * another.  As d lies in (7, 8), theta = pi - u with u = pi (8 - d) / 8 in
+ * (0, pi / 8), where Taylor polynomials of degree 13 (sine) and 14 (cosine)
+ * are exact to well below a double's rounding (next terms < 1e-18). */
 #define SINC_TAPS (2 * SINC_HALF)
 
 static double r_at(const struct vm_pitch *p, const float *r, double x)
@@ -756,8 +758,12 @@ static double r_at(const struct vm_pitch *p, const float *r, double x)
 			rr[j] = kk <= p->ixmax ? r[kk] : 0.0;
 		}
 	}
-	double c, sn;
-	sincos(M_PI * d / SINC_HALF, &sn, &c);
+	const double u = M_PI * (SINC_HALF - d) / SINC_HALF, v = u * u;
+	const double su = u * (1.0 + v * (-1.0 / 6 + v * (1.0 / 120 + v * (-1.0 / 5040 +
+			  v * (1.0 / 362880 + v * (-1.0 / 39916800 + v * (1.0 / 6227020800.0)))))));
+	const double cu = 1.0 + v * (-1.0 / 2 + v * (1.0 / 24 + v * (-1.0 / 720 + v * (1.0 / 40320 +
+			  v * (-1.0 / 3628800 + v * (1.0 / 479001600 + v * (-1.0 / 87178291200.0)))))));
+	double c = -cu, sn = su; /* cos, sin of theta */
 	double zr = c, zi = sn; /* (c + i sn)^8 */
 	for (int q = 0; q < 3; q++) {
 		double t = zr * zi;

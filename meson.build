@@ -19,6 +19,7 @@ espeak_dep = dependency('espeak-ng', required: get_option('espeak'))
 lws_dep = dependency('libwebsockets', required: get_option('daemon'))
 portaudio_dep = dependency('portaudio-2.0', required: get_option('portaudio'))
 systemd_dep = dependency('libsystemd', required: get_option('systemd'))
+libev_dep = cc.find_library('ev', has_headers: ['ev.h'], required: get_option('libev'))
 python = find_program('/usr/bin/python3', 'python3')
 
 inc = include_directories('include', 'src')

@@ -62,6 +62,11 @@ if lws_dep.found()
     daemon_args += '-DVM_HAVE_PORTAUDIO=1'
     daemon_deps += portaudio_dep
   endif
+  # libev (epoll) under libwebsockets when its event-lib plugin is there
+  if libev_dep.found()
+    daemon_args += '-DVM_HAVE_LIBEV=1'
+    daemon_deps += libev_dep
+  endif
   if systemd_dep.found()
     daemon_args += '-DVM_HAVE_SYSTEMD=1'
     daemon_deps += systemd_dep

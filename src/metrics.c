@@ -47,9 +47,12 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	metric(&o, "visemed_ticks_late_total", "counter",
 	       "Pacing ticks that ran after the next one was due.", m->ticks_late);
 	metric(&o, "visemed_ticks_over_budget_total", "counter",
-	       "Pacing ticks past half their period, whose later frames used the audio "
+	       "Pacing ticks longer than their period, whose later frames used the audio "
 	       "analysed so far (overload).",
 	       m->ticks_over_budget);
+	metric(&o, "visemed_producers_paused_total", "counter",
+	       "Times the daemon stopped reading a producer until its audio was analysed.",
+	       m->producers_paused);
 	metric(&o, "visemed_frames_skipped_total", "counter",
 	       "Frames of missed ticks, skipped rather than sent in a burst.",
 	       m->frames_skipped);

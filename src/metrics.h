@@ -16,6 +16,7 @@ struct vm_metrics {
 	uint64_t frames_dropped; /* overwritten before a slow consumer took them */
 	uint64_t ticks, ticks_late;
 	uint64_t ticks_over_budget; /* frames made before all audio was analysed */
+	uint64_t producers_paused;  /* times a producer's reading was paused */
 	uint64_t ring_overruns;
 	uint64_t rejected[VM_ERR_COUNT];
 	uint64_t log_suppressed;

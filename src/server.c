@@ -24,6 +24,9 @@
 #include <unistd.h>
 
 #include <libwebsockets.h>
+#ifdef VM_HAVE_LIBEV
+#include <ev.h>
+#endif
 
 #include "metrics.h"
 #include "notify.h"
@@ -77,6 +80,7 @@ struct server {
 	void (*overrides)(struct vm_server_config *, void *);
 	void *overrides_arg;
 	struct lws_context *ctx;
+	void *ev; /* the libev loop (epoll) lws runs on; NULL: lws_service() and poll() */
 	struct lws_vhost *vh;
 	struct vm_model *model;
 	struct vm_model *retired[16]; /* earlier models, kept for running sessions */
@@ -521,6 +525,17 @@ static void poll_capture(int64_t now)
 }
 #endif
 
+static void stop_loop(void)
+{
+#ifdef VM_HAVE_LIBEV
+	if (srv.ev) {
+		ev_break(srv.ev, EVBREAK_ALL);
+		return;
+	}
+#endif
+	lws_cancel_service(srv.ctx);
+}
+
 static void on_tick(void)
 {
 	uint64_t expirations = 0;
@@ -539,11 +554,11 @@ static void on_tick(void)
 	poll_capture(t0);
 #endif
 	/* Each frame is made from all the audio received for it, analysed
-	 * just before, while the tick is within half its period; past that
-	 * (an overloaded daemon) frames keep their time and use what has been
+	 * just before, while the tick is within its period; past that (an
+	 * overloaded daemon) frames keep their time and use what has been
 	 * analysed, and producers whose audio waits are paused (TCP slows them
 	 * down) until it is. */
-	int64_t budget_end = t0 + srv.tick_period_ns / 2;
+	int64_t budget_end = t0 + srv.tick_period_ns;
 	bool in_budget = true;
 	for (size_t i = 0; i < srv.n_sessions; i++) {
 		if (vm_session_tick_ex(srv.sessions[i], tick_ns, in_budget) && in_budget &&
@@ -552,8 +567,10 @@ static void on_tick(void)
 	}
 	if (!in_budget)
 		vm_metrics.ticks_over_budget++;
-	/* The frames are out: now the audio that came in since, within half a
-	 * tick; what is left waits for its session's next frame or tick. */
+	/* The frames are out: now the audio that came in since, up to three
+	 * quarters of the period; what is left waits for its session's next
+	 * frame or tick. */
+	budget_end = t0 + srv.tick_period_ns * 3 / 4;
 	size_t n = srv.n_sessions;
 	for (size_t k = 0; k < n; k++) {
 		if (vm_session_analyse(srv.sessions[(srv.analyse_from + k) % n]) &&
@@ -573,7 +590,7 @@ static void on_tick(void)
 	if (dt > vm_metrics.tick_seconds_max)
 		vm_metrics.tick_seconds_max = dt;
 	if (srv.stopping && (srv.conns == NULL || t0 > srv.stop_deadline_ns))
-		lws_cancel_service(srv.ctx);
+		stop_loop();
 }
 
 static void begin_shutdown(void)
@@ -785,6 +802,35 @@ static void lws_log_line(int level, const char *line)
 	fprintf(stderr, "visemed: lws: %s", line);
 }
 
+/* libwebsockets on a libev loop of ours (epoll: the cost of a pass does not
+ * grow with the number of connections) when the event-lib plugin loads and
+ * VISEMED_EVENT_LOOP is not "poll"; else its own poll() loop. */
+static void create_context(struct lws_context_creation_info *info)
+{
+#ifdef VM_HAVE_LIBEV
+	const char *want = getenv("VISEMED_EVENT_LOOP");
+	struct ev_loop *loop = want && !strcmp(want, "poll") ? NULL
+				: ev_loop_new(EVFLAG_AUTO | EVFLAG_NOSIGMASK);
+	if (loop) {
+		static void *foreign[1];
+		foreign[0] = loop;
+		info->options |= LWS_SERVER_OPTION_LIBEV;
+		info->foreign_loops = foreign;
+		srv.ctx = lws_create_context(info);
+		if (srv.ctx) {
+			srv.ev = loop;
+			return;
+		}
+		ev_loop_destroy(loop);
+		info->options &= ~(uint64_t)LWS_SERVER_OPTION_LIBEV;
+		info->foreign_loops = NULL;
+		fprintf(stderr, "visemed: starting on libev (epoll) failed (no "
+				"libwebsockets-evlib-ev, or the address); trying poll()\n");
+	}
+#endif
+	srv.ctx = lws_create_context(info);
+}
+
 int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 		  void (*overrides)(struct vm_server_config *c, void *arg), void *arg)
 {
@@ -822,7 +868,7 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_VALIDATE_UTF8;
 	info.fd_limit_per_thread = 0;
 	info.timeout_secs = 10;
-	srv.ctx = lws_create_context(&info);
+	create_context(&info);
 	if (!srv.ctx) {
 		fprintf(stderr, "visemed serve: cannot listen on %s:%d (in use, or not an address "
 				"of this machine?)\n",
@@ -863,13 +909,22 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	srv.notify = vm_notify_new();
 	vm_notify_ready(srv.notify);
 
-	while (!srv.stopping || (srv.conns && now_ns() < srv.stop_deadline_ns))
-		if (lws_service(srv.ctx, 0) < 0)
-			break;
+#ifdef VM_HAVE_LIBEV
+	if (srv.ev)
+		ev_run(srv.ev, 0); /* until stop_loop() */
+	else
+#endif
+		while (!srv.stopping || (srv.conns && now_ns() < srv.stop_deadline_ns))
+			if (lws_service(srv.ctx, 0) < 0)
+				break;
 	rc = 0;
 out:
 	if (srv.ctx)
 		lws_context_destroy(srv.ctx);
+#ifdef VM_HAVE_LIBEV
+	if (srv.ev)
+		ev_loop_destroy(srv.ev);
+#endif
 #ifdef VM_HAVE_PORTAUDIO
 	vm_capture_free(srv.capture);
 	free(srv.capture_buf);

@@ -805,8 +805,10 @@ static void set_paused(struct vm_session *s, void *conn)
 	if (s->cfg.ops->pause && s->paused)
 		s->cfg.ops->pause(s->paused, false);
 	s->paused = conn;
-	if (s->cfg.ops->pause && conn)
+	if (s->cfg.ops->pause && conn) {
 		s->cfg.ops->pause(conn, true);
+		vm_metrics.producers_paused++;
+	}
 }
 
 size_t vm_session_analyse(struct vm_session *s)

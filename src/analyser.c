@@ -37,7 +37,6 @@ struct vm_analyser {
 	int64_t ready;     /* frames finished */
 
 	float zeros[PIECE];
-	float conv[PIECE];
 	float *scratch_f0, *scratch_db; /* cap each, for percentiles */
 	struct vm_pitch_result *pending; /* lag + 1 */
 };
@@ -234,9 +233,8 @@ int vm_analyser_push_s16(struct vm_analyser *a, const int16_t *x, size_t n)
 	a->samples += n;
 	while (n > 0) {
 		size_t k = n < PIECE ? n : PIECE;
-		for (size_t i = 0; i < k; i++)
-			a->conv[i] = (float)x[i] * (1.0f / 32768.0f);
-		push_piece(a, a->conv, k);
+		vm_history_write_s16(&a->in, x, k); /* converted straight into the ring */
+		advance(a);
 		x += k;
 		n -= k;
 	}

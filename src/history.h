@@ -39,6 +39,20 @@ static inline void vm_history_write(struct vm_history *h, const float *x, size_t
 	h->n += (int64_t)count;
 }
 
+/* Appends 16-bit samples, converted to float full scale = 1.  [RT] */
+static inline void vm_history_write_s16(struct vm_history *h, const int16_t *x, size_t count)
+{
+	size_t cap = h->mask + 1;
+	size_t at = (size_t)h->n & h->mask;
+	size_t first = count < cap - at ? count : cap - at;
+	float *d = h->buf + at;
+	for (size_t i = 0; i < first; i++)
+		d[i] = (float)x[i] * (1.0f / 32768.0f);
+	for (size_t i = first; i < count; i++)
+		h->buf[i - first] = (float)x[i] * (1.0f / 32768.0f);
+	h->n += (int64_t)count;
+}
+
 /* Copies samples [start, start + count) into dst.  The caller guarantees they
  * are still in the ring.  [RT] */
 static inline void vm_history_read(const struct vm_history *h, int64_t start, float *dst,

@@ -187,6 +187,12 @@ static void store_pitch(struct vm_analyser *a, const struct vm_pitch_result *r)
 /* Analyses every frame whose windows are complete.  [RT] */
 static void advance(struct vm_analyser *a)
 {
+	/* Ask for the next frame's scattered state before decimating, which
+	 * takes long enough to hide the cache misses. */
+	if (a->next < a->limit) {
+		vm_pitch_prefetch(a->pitch);
+		__builtin_prefetch(&a->track[a->next % a->cap], 1, 3);
+	}
 	vm_pitch_feed(a->pitch, &a->in);
 	int64_t ih = vm_intensity_half_window(a->intensity);
 	while (a->next < a->limit) {

@@ -510,6 +510,40 @@ static int64_t dec_centre(const struct vm_pitch *p, int64_t centre)
 	return (centre + p->D / 2) / p->D;
 }
 
+static void prefetch_span(const void *base, size_t bytes, int rw)
+{
+	const char *b = base;
+	for (size_t i = 0; i < bytes; i += 64) {
+		if (rw)
+			__builtin_prefetch(b + i, 1, 3);
+		else
+			__builtin_prefetch(b + i, 0, 3);
+	}
+}
+
+void vm_pitch_prefetch(const struct vm_pitch *p)
+{
+	/* Only the scattered small pieces: the sample windows and the FFT
+	 * buffers are read in sequence, and the hardware prefetches those
+	 * (prefetching them too measured no better). */
+	/* path finder: the slots, this frame's arrays, the trace-back */
+	prefetch_span(p->slots, sizeof *p->slots * (size_t)p->nslots, 0);
+	const struct slot *s0 = &p->slots[0];
+	size_t n = (size_t)p->nslots * (size_t)p->maxc;
+	prefetch_span(s0->psi, n * sizeof(int), 1);
+	prefetch_span(s0->cum, n * sizeof(double), 1);
+	prefetch_span(s0->logf, n * sizeof(double), 1);
+	prefetch_span(s0->local, n * sizeof(double), 1);
+	prefetch_span(s0->freq, n * sizeof(float), 1);
+	prefetch_span(s0->strength, n * sizeof(float), 1);
+	const struct slot *sl = &p->slots[p->n_frames & (p->nslots - 1)];
+	prefetch_span(sl->r, sizeof(float) * ((size_t)p->ixmax + 1), 1);
+	/* sliding peak: the deque's ends */
+	__builtin_prefetch(&p->dq[p->dq_head & p->dq_mask], 0, 3);
+	__builtin_prefetch(&p->dq[(p->dq_tail - 1) & p->dq_mask], 1, 3);
+	__builtin_prefetch(&p->dq[p->dq_tail & p->dq_mask], 1, 3);
+}
+
 bool vm_pitch_can_analyse(const struct vm_pitch *p, int64_t centre)
 {
 	return dec_centre(p, centre) + p->half <= p->dec.n;

@@ -37,6 +37,11 @@ int64_t vm_pitch_reach_after(const struct vm_pitch *p);
 /* Decimates whatever new input the history holds.  [RT] */
 void vm_pitch_feed(struct vm_pitch *p, const struct vm_history *in);
 
+/* Prefetches the path-finder state that analysing the next frame will
+ * touch: with many sessions per core it is cold by the time a session's
+ * next chunk arrives.  No effect on any value.  [RT] */
+void vm_pitch_prefetch(const struct vm_pitch *p);
+
 /* True when the decimated history covers the frame centred on input sample
  * `centre`.  [RT] */
 bool vm_pitch_can_analyse(const struct vm_pitch *p, int64_t centre);

@@ -17,7 +17,7 @@ core_sources = files(
   'scheduler.c',  # incremental scheduler with lookahead
   'output.c',     # frames as protocol JSON / CSV
 )
-core_deps = [m_dep, fftw_dep, cjson_dep]
+core_deps = [m_dep, fftw_dep, cjson_dep, threads_dep] # threads: the shared-table mutex
 
 libcore = static_library('visemed-core', core_sources, default_model_c,
   include_directories: inc,

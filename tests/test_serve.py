@@ -224,7 +224,7 @@ class Daemon:
     As a context manager it is always stopped at the end, and fails the test
     if it died on its own or a sanitizer reported something."""
 
-    def __init__(self, config=None, name="daemon", wait_clock=True):
+    def __init__(self, config=None, name="daemon", wait_clock=True, env=None):
         self.dir = tempfile.mkdtemp(prefix=name + "-", dir=TMP)
         self.port_file = os.path.join(self.dir, "port")
         self.err_path = os.path.join(self.dir, "stderr")
@@ -236,7 +236,8 @@ class Daemon:
             args += ["--config", self.config_path]
         self._err = open(self.err_path, "w")
         self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=self._err)
+                                     stderr=self._err,
+                                     env=dict(os.environ, **env) if env else None)
         self.returncode = None
         self.started = time.monotonic()
         self.exit_expected = False  # the test stops it itself
@@ -809,6 +810,46 @@ def test_render_equality_both_pacings():
 
     with Daemon() as d:
         arun(main(d))
+
+
+def test_burst_of_small_messages_loses_nothing():
+    """Realtime audio sent far faster than real time, in 20 ms messages: it
+    waits in the session's pending buffer, the producer is paused while
+    that is full (TCP holds the rest) and resumed as the tick analyses it;
+    every frame still equals render.  Once on the daemon's libev loop, once
+    on libwebsockets' poll() loop (VISEMED_EVENT_LOOP=poll)."""
+    sp = speech("fox")
+    want = sp.render()
+    chunks = [sp.pcm[i:i + 640] for i in range(0, len(sp.pcm), 640)]
+
+    async def main(d, loop):
+        m0 = d.metrics()
+        c = await Client.open(d.url("burst-" + loop), loop)
+        await c.send(dict(start_msg(sp.rate), pacing="realtime"))
+        await c.next("ready")
+        await c.send({"type": "phonemes", "alphabet": "espeak", "items": sp.items})
+        for b in chunks:
+            await c.send(b)
+        await c.send({"type": "end"})
+        ended = await c.next("ended", timeout=30)
+        frames = c.frames()
+        assert_seq(frames, loop, d.loss_ok(), count=len(want))
+        assert_same_frames(frames, want, loop)
+        assert_ended(ended, frames, d, loop)
+        m1 = d.metrics()
+        paused = d.counter("visemed_producers_paused_total", m1) - \
+            d.counter("visemed_producers_paused_total", m0)
+        over = d.counter("visemed_ticks_over_budget_total", m1)
+        note(f"{loop}: {len(chunks)} messages of 20 ms at once; producer paused {paused:.0f} "
+             f"times; {len(frames)} of {len(want)} frames, equal to render; ticks over "
+             f"budget {over:.0f}; errors {len(c.errors())}")
+        assert paused >= 1, "a burst larger than the pending buffer pauses the producer"
+        assert not c.errors(), c.errors()
+        await c.close()
+
+    for loop in ("libev", "poll"):
+        with Daemon(env={"VISEMED_EVENT_LOOP": loop}) as d:
+            arun(main(d, loop))
 
 
 # ---------------------------------------------------------------------------
@@ -1743,7 +1784,8 @@ def test_emotion_changes_later_frames():
 
 TESTS = [test_http_healthz_metrics_404, test_realtime_frame_rate_and_order,
          test_utterance_right_after_start, test_missed_ticks_keep_render_frames,
-         test_render_equality_both_pacings, test_concurrent_sessions_no_crosstalk,
+         test_render_equality_both_pacings, test_burst_of_small_messages_loses_nothing,
+         test_concurrent_sessions_no_crosstalk,
          test_watchers_of_one_session, test_frames_false_is_per_utterance, test_bad_input,
          test_error_burst_every_message_answered, test_limits_sessions_clients_paths,
          test_phoneme_queue_limit, test_stalled_client, test_sigterm_closes_clients_and_exits,

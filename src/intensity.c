@@ -9,27 +9,23 @@
  * (2e-5)^2.  Digital silence reads -300 dB, as in Praat.
  */
 #include <math.h>
-#include <pthread.h>
 #include <stdlib.h>
 
 #include "intensity.h"
+#include "shared.h"
 
 /* The Kaiser window of one (sample rate, pitch floor), shared by all the
  * analysers of that configuration: computed by the first vm_intensity_new(),
  * freed with the last vm_intensity_free(), the list guarded by a mutex
  * that only those two take. */
 struct kaiser {
-	struct kaiser *next;
-	int refs;
-	double sample_rate_hz, f0_min_hz; /* key */
+	struct vm_shared shared; /* first: the cache's entry and key */
 	int64_t half;
 	size_t len;
 	float *window; /* len */
 	double sum_w;
 };
 
-static pthread_mutex_t kaiser_lock = PTHREAD_MUTEX_INITIALIZER;
-static struct kaiser *kaiser_list;
 
 struct vm_intensity {
 	int64_t half;   /* samples on each side of the centre */
@@ -54,13 +50,12 @@ static double bessel_i0(double x)
 	return sum;
 }
 
-static struct kaiser *kaiser_create(double sample_rate_hz, double f0_min_hz)
+static struct vm_shared *kaiser_create(double sample_rate_hz, double f0_min_hz, const void *arg)
 {
+	(void)arg;
 	struct kaiser *k = calloc(1, sizeof *k);
 	if (!k)
 		return NULL;
-	k->sample_rate_hz = sample_rate_hz;
-	k->f0_min_hz = f0_min_hz;
 	double half_s = 0.5 * 6.4 / f0_min_hz;
 	k->half = (int64_t)floor(half_s * sample_rate_hz);
 	k->len = (size_t)(2 * k->half + 1);
@@ -79,50 +74,24 @@ static struct kaiser *kaiser_create(double sample_rate_hz, double f0_min_hz)
 		k->window[i + k->half] = (float)w;
 		k->sum_w += (float)w;
 	}
-	return k;
+	return &k->shared;
 }
 
-static struct kaiser *kaiser_get(double sample_rate_hz, double f0_min_hz)
+static void kaiser_destroy(struct vm_shared *e)
 {
-	pthread_mutex_lock(&kaiser_lock);
-	struct kaiser *k = kaiser_list;
-	while (k && !(k->sample_rate_hz == sample_rate_hz && k->f0_min_hz == f0_min_hz))
-		k = k->next;
-	if (!k) {
-		k = kaiser_create(sample_rate_hz, f0_min_hz);
-		if (k) {
-			k->next = kaiser_list;
-			kaiser_list = k;
-		}
-	}
-	if (k)
-		k->refs++;
-	pthread_mutex_unlock(&kaiser_lock);
-	return k;
+	struct kaiser *k = (struct kaiser *)e;
+	free(k->window);
+	free(k);
 }
 
-static void kaiser_put(struct kaiser *k)
-{
-	if (!k)
-		return;
-	pthread_mutex_lock(&kaiser_lock);
-	if (--k->refs == 0) {
-		struct kaiser **pp = &kaiser_list;
-		while (*pp != k)
-			pp = &(*pp)->next;
-		*pp = k->next;
-		free(k->window);
-		free(k);
-	}
-	pthread_mutex_unlock(&kaiser_lock);
-}
+static struct vm_shared_cache kaisers = VM_SHARED_CACHE(kaiser_create, kaiser_destroy);
 
 struct vm_intensity *vm_intensity_new(double sample_rate_hz, double f0_min_hz)
 {
 	struct vm_intensity *in = calloc(1, sizeof *in);
 	if (!in)
 		return NULL;
-	in->k = kaiser_get(sample_rate_hz, f0_min_hz);
+	in->k = (struct kaiser *)vm_shared_get(&kaisers, sample_rate_hz, f0_min_hz, NULL);
 	if (!in->k) {
 		free(in);
 		return NULL;
@@ -143,7 +112,7 @@ void vm_intensity_free(struct vm_intensity *in)
 {
 	if (!in)
 		return;
-	kaiser_put(in->k);
+	vm_shared_put(&kaisers, in->k ? &in->k->shared : NULL);
 	free(in->scratch);
 	free(in);
 }

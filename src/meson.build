@@ -9,6 +9,7 @@ core_sources = files(
   'analyser.c',   # audio -> pitch/intensity track (facade)
   'pitch.c',      #   Boersma autocorrelation + fixed-lag path finder
   'intensity.c',  #   Praat-style intensity
+  'shared.c',     #   tables shared per (rate, pitch floor)
   'phoneme.c',    # symbols in five alphabets -> phone inventory
   'viseme.c',     # phone -> viseme under a model
   'config.c',     # the model (and daemon settings) from JSON

@@ -26,11 +26,11 @@
  */
 #include <fftw3.h>
 #include <math.h>
-#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "pitch.h"
+#include "shared.h"
 
 #define SINC_HALF 8        /* taps on each side for the refinement */
 #define FEED_BLOCK 256     /* decimated samples produced per copy */
@@ -113,9 +113,7 @@ static void *xcalloc(size_t n, size_t size, int *failed)
  * by vm_pitch_new() and vm_pitch_free(); FFTW's planner is called under it
  * too. */
 struct pitch_tables {
-	struct pitch_tables *next;
-	int refs;
-	double sample_rate_hz, f0_min_hz; /* key */
+	struct vm_shared shared; /* first: the cache's entry and key */
 	float *fir;       /* 2K + 1 */
 	size_t *tap_at;   /* 2K + 1: (t % D) * phase_len + t / D, t = 2K - k */
 	float *window;    /* N */
@@ -123,8 +121,6 @@ struct pitch_tables {
 	fftwf_plan fwd, inv;
 };
 
-static pthread_mutex_t tables_lock = PTHREAD_MUTEX_INITIALIZER;
-static struct pitch_tables *tables_list;
 
 /* ac = autocorrelation of frame, through the power spectrum (spec is
  * scratch). */
@@ -146,8 +142,9 @@ static void autocorrelate(struct vm_pitch *p)
 	autocorrelate_with(p->tab, p->nfft, p->frame, p->spec, p->ac);
 }
 
-static void tables_destroy(struct pitch_tables *t)
+static void tables_destroy(struct vm_shared *e)
 {
+	struct pitch_tables *t = (struct pitch_tables *)e;
 	if (t->fwd)
 		fftwf_destroy_plan(t->fwd);
 	if (t->inv)
@@ -159,16 +156,17 @@ static void tables_destroy(struct pitch_tables *t)
 	free(t);
 }
 
-/* Computes the tables for p's geometry.  NULL on ENOMEM. */
-static struct pitch_tables *tables_create(const struct vm_pitch *p,
-					  const struct vm_analyser_config *c)
+/* Computes the tables for the geometry of the vm_pitch `arg`.  NULL on
+ * ENOMEM. */
+static struct vm_shared *tables_create(double sample_rate_hz, double f0_min_hz, const void *arg)
 {
+	(void)sample_rate_hz;
+	(void)f0_min_hz;
+	const struct vm_pitch *p = arg;
 	struct pitch_tables *t = calloc(1, sizeof *t);
 	if (!t)
 		return NULL;
 	int failed = 0;
-	t->sample_rate_hz = c->sample_rate_hz;
-	t->f0_min_hz = c->f0_min_hz;
 	t->fir = xcalloc((size_t)(2 * p->K + 1), sizeof *t->fir, &failed);
 	t->tap_at = xcalloc((size_t)(2 * p->K + 1), sizeof *t->tap_at, &failed);
 	t->window = xcalloc((size_t)p->N, sizeof(float), &failed);
@@ -215,50 +213,16 @@ static struct pitch_tables *tables_create(const struct vm_pitch *p,
 	fftwf_free(frame);
 	fftwf_free(ac);
 	fftwf_free(spec);
-	return t;
+	return &t->shared;
 fail:
 	fftwf_free(frame);
 	fftwf_free(ac);
 	fftwf_free(spec);
-	tables_destroy(t);
+	tables_destroy(&t->shared);
 	return NULL;
 }
 
-/* The shared tables for p's configuration, created on first use. */
-static struct pitch_tables *tables_get(const struct vm_pitch *p,
-				       const struct vm_analyser_config *c)
-{
-	pthread_mutex_lock(&tables_lock);
-	struct pitch_tables *t = tables_list;
-	while (t && !(t->sample_rate_hz == c->sample_rate_hz && t->f0_min_hz == c->f0_min_hz))
-		t = t->next;
-	if (!t) {
-		t = tables_create(p, c);
-		if (t) {
-			t->next = tables_list;
-			tables_list = t;
-		}
-	}
-	if (t)
-		t->refs++;
-	pthread_mutex_unlock(&tables_lock);
-	return t;
-}
-
-static void tables_put(struct pitch_tables *t)
-{
-	if (!t)
-		return;
-	pthread_mutex_lock(&tables_lock);
-	if (--t->refs == 0) {
-		struct pitch_tables **pp = &tables_list;
-		while (*pp != t)
-			pp = &(*pp)->next;
-		*pp = t->next;
-		tables_destroy(t);
-	}
-	pthread_mutex_unlock(&tables_lock);
-}
+static struct vm_shared_cache tables = VM_SHARED_CACHE(tables_create, tables_destroy);
 
 struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 {
@@ -366,7 +330,7 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	p->spec = fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
 	if (failed || !p->frame || !p->ac || !p->spec)
 		goto fail;
-	p->tab = tables_get(p, c);
+	p->tab = (struct pitch_tables *)vm_shared_get(&tables, c->sample_rate_hz, c->f0_min_hz, p);
 	if (!p->tab)
 		goto fail;
 	p->fir = p->tab->fir;
@@ -396,7 +360,7 @@ void vm_pitch_free(struct vm_pitch *p)
 {
 	if (!p)
 		return;
-	tables_put(p->tab);
+	vm_shared_put(&tables, p->tab ? &p->tab->shared : NULL);
 	fftwf_free(p->frame);
 	fftwf_free(p->ac);
 	fftwf_free(p->spec);
@@ -575,6 +539,26 @@ static float float_of_bits(int32_t b)
 	return f;
 }
 
+/* pk8[l] = max(pk8[l], |bits[l]|) on the bit patterns of eight floats. */
+static inline void abs_max8(int32_t *restrict pk8, const int32_t *restrict bits)
+{
+#pragma GCC unroll 8
+	for (int l = 0; l < 8; l++) {
+		int32_t a = bits[l] & 0x7fffffff;
+		pk8[l] = a > pk8[l] ? a : pk8[l];
+	}
+}
+
+/* The largest of eight lanes of abs_max8(), as a float. */
+static float peak8(const int32_t *pk8)
+{
+	float peak = 0.0f;
+	for (int l = 0; l < 8; l++)
+		if (float_of_bits(pk8[l]) > peak)
+			peak = float_of_bits(pk8[l]);
+	return peak;
+}
+
 /* out = (x - mean) * w over n samples; returns max |x - mean|.  Eight
  * lanes, so that gcc vectorises it. */
 static float window_frame(const float *restrict x, const float *restrict w,
@@ -591,16 +575,9 @@ static float window_frame(const float *restrict x, const float *restrict w,
 			out[i + l] = v[l] * w[i + l];
 		}
 		memcpy(b, v, sizeof b);
-#pragma GCC unroll 8
-		for (int l = 0; l < 8; l++) {
-			int32_t a = b[l] & 0x7fffffff;
-			pk8[l] = a > pk8[l] ? a : pk8[l];
-		}
+		abs_max8(pk8, b);
 	}
-	float peak = 0.0f;
-	for (int l = 0; l < 8; l++)
-		if (float_of_bits(pk8[l]) > peak)
-			peak = float_of_bits(pk8[l]);
+	float peak = peak8(pk8);
 	for (; i < n; i++) {
 		float v = x[i] - mean;
 		float a = fabsf(v);
@@ -619,16 +596,9 @@ static float abs_peak(const float *restrict x, int n)
 	for (; i + 8 <= n; i += 8) {
 		int32_t b[8];
 		memcpy(b, x + i, sizeof b);
-#pragma GCC unroll 8
-		for (int l = 0; l < 8; l++) {
-			int32_t a = b[l] & 0x7fffffff;
-			pk8[l] = a > pk8[l] ? a : pk8[l];
-		}
+		abs_max8(pk8, b);
 	}
-	float peak = 0.0f;
-	for (int l = 0; l < 8; l++)
-		if (float_of_bits(pk8[l]) > peak)
-			peak = float_of_bits(pk8[l]);
+	float peak = peak8(pk8);
 	for (; i < n; i++)
 		if (fabsf(x[i]) > peak)
 			peak = fabsf(x[i]);

@@ -17,6 +17,13 @@ else
   message('aubio not found: bench-analyser will not be built')
 endif
 
+# bench-sessions: N analysers at once, as N daemon sessions run them (x real
+# time per analyser with the caches shared, creation cost).
+executable('bench-sessions', files('bench_sessions.c'),
+  dependencies: [core_dep, m_dep],
+  install: false,
+  build_by_default: true)
+
 # bench-render: the offline pipeline of `visemed render` per 60 s clip (in
 # process and as the program), and vm_scheduler_frame / frame encoding per
 # frame with 10 visemes active.

@@ -62,7 +62,7 @@ struct conn {
 	int ctrl_head, ctrl_n;
 	int64_t waiting_since_ns; /* oldest unsent message; 0 = nothing waits */
 	bool close_after;         /* close once the queue is written */
-	int64_t waits_since_ns;   /* data waiting for it since (check_stalled) */
+	int64_t stall_since_ns;   /* data has waited, untaken, since (check_stalled) */
 	uint64_t acked;           /* bytes its peer had acknowledged then */
 	bool closing;
 	/* incoming */
@@ -481,11 +481,11 @@ static bool conn_stalled(struct conn *c, int64_t now, int64_t lag)
 	struct vm_sockstat st = {0};
 	if (vm_sockstat(lws_get_socket_fd(c->wsi), &st) == 0 && st.unsent)
 		waits = true;
-	if (!waits || !c->waits_since_ns || (st.unsent && st.acked != c->acked))
-		c->waits_since_ns = waits ? now : 0; /* nothing waits, or it took some */
+	if (!waits || !c->stall_since_ns || (st.unsent && st.acked != c->acked))
+		c->stall_since_ns = waits ? now : 0; /* nothing waits, or it took some */
 	if (st.unsent)
 		c->acked = st.acked;
-	return waits && now - c->waits_since_ns > lag;
+	return waits && now - c->stall_since_ns > lag;
 }
 
 static void check_stalled(int64_t now)
@@ -536,6 +536,41 @@ static void stop_loop(void)
 	lws_cancel_service(srv.ctx);
 }
 
+/* The frames due at this tick.  Each is made from all the audio received
+ * for it, analysed just before, while the tick is within its period; past
+ * that (an overloaded daemon) frames keep their time and use what has been
+ * analysed, and producers whose audio waits are paused (TCP slows them down)
+ * until it is. */
+static void make_frames(int64_t tick_ns, int64_t t0)
+{
+	int64_t budget_end = t0 + srv.tick_period_ns;
+	bool in_budget = true;
+	for (size_t i = 0; i < srv.n_sessions; i++) {
+		if (vm_session_tick_ex(srv.sessions[i], tick_ns, in_budget) && in_budget &&
+		    now_ns() > budget_end)
+			in_budget = false;
+	}
+	if (!in_budget)
+		vm_metrics.ticks_over_budget++;
+}
+
+/* The frames are out: now the audio that came in since, up to three
+ * quarters of the period from the tick's start, starting each time where the
+ * last one stopped; what is left waits for its session's next frame or
+ * tick. */
+static void analyse_received(int64_t t0)
+{
+	int64_t budget_end = t0 + srv.tick_period_ns * 3 / 4;
+	size_t n = srv.n_sessions;
+	for (size_t k = 0; k < n; k++) {
+		if (vm_session_analyse(srv.sessions[(srv.analyse_from + k) % n]) &&
+		    now_ns() > budget_end) {
+			srv.analyse_from = (srv.analyse_from + k + 1) % n;
+			break;
+		}
+	}
+}
+
 static void on_tick(void)
 {
 	uint64_t expirations = 0;
@@ -553,32 +588,8 @@ static void on_tick(void)
 #ifdef VM_HAVE_PORTAUDIO
 	poll_capture(t0);
 #endif
-	/* Each frame is made from all the audio received for it, analysed
-	 * just before, while the tick is within its period; past that (an
-	 * overloaded daemon) frames keep their time and use what has been
-	 * analysed, and producers whose audio waits are paused (TCP slows them
-	 * down) until it is. */
-	int64_t budget_end = t0 + srv.tick_period_ns;
-	bool in_budget = true;
-	for (size_t i = 0; i < srv.n_sessions; i++) {
-		if (vm_session_tick_ex(srv.sessions[i], tick_ns, in_budget) && in_budget &&
-		    now_ns() > budget_end)
-			in_budget = false;
-	}
-	if (!in_budget)
-		vm_metrics.ticks_over_budget++;
-	/* The frames are out: now the audio that came in since, up to three
-	 * quarters of the period; what is left waits for its session's next
-	 * frame or tick. */
-	budget_end = t0 + srv.tick_period_ns * 3 / 4;
-	size_t n = srv.n_sessions;
-	for (size_t k = 0; k < n; k++) {
-		if (vm_session_analyse(srv.sessions[(srv.analyse_from + k) % n]) &&
-		    now_ns() > budget_end) {
-			srv.analyse_from = (srv.analyse_from + k + 1) % n; /* fair next time */
-			break;
-		}
-	}
+	make_frames(tick_ns, t0);
+	analyse_received(t0);
 	if (srv.ticks_since_check++ >= STALL_CHECK_TICKS) {
 		srv.ticks_since_check = 0;
 		check_stalled(t0);

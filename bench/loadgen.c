@@ -119,6 +119,7 @@ static struct {
 	const char *malloc_file;
 	int trace;
 	bool evlib_ev;
+	bool direct; /* write from the pump when the socket takes it */
 	const char *label;
 	const char *dump;
 	bool verbose;
@@ -134,6 +135,7 @@ static struct {
 	.lookahead_ms = 120,
 	.label = "",
 	.evlib_ev = true,
+	.direct = false,
 };
 
 /* ---- sessions ---- */
@@ -595,8 +597,16 @@ static void pump(lws_sorted_usec_list_t *sul)
 		if (!s->connecting && !s->established && !s->failed && now >= s->connect_at)
 			connect_session(s);
 		else if (!s->write_req && wants_tx(s, now)) {
-			s->write_req = true;
-			lws_callback_on_writable(s->wsi);
+			/* straight from here while the socket takes it (as the
+			 * daemon writes its frames); else on POLLOUT */
+			if (opt.direct && !lws_partial_buffered(s->wsi)) {
+				if (on_writable(s) < 0) /* counted when closed */
+					lws_set_timeout(s->wsi, PENDING_TIMEOUT_USER_OK,
+							LWS_TO_KILL_ASYNC);
+			} else {
+				s->write_req = true;
+				lws_callback_on_writable(s->wsi);
+			}
 		}
 	}
 	if (now >= g.t_end + NS / 2) {
@@ -1056,6 +1066,9 @@ static const char usage[] =
 	"                       allocations in the window (on the daemon's stderr)\n"
 	"  --evlib ev|poll      event loop: libev with epoll (default), or lws's\n"
 	"                       poll(), which costs O(N) per wakeup\n"
+	"  --send writable|direct  audio and phonemes written from lws's writable\n"
+	"                       callback (default: an epoll_ctl pair each), or from\n"
+	"                       the 1 ms pump while the socket takes them\n"
 	"  --label TEXT         label of the RESULT line\n"
 	"  --dump FILE          every frame of the window: session seq arrival_ns\n"
 	"                       first_audio_ns (ns from the start of the run)\n"
@@ -1078,6 +1091,7 @@ static int parse_args(int argc, char **argv)
 		{"malloc-file", required_argument, NULL, 'M'},
 		{"trace", required_argument, NULL, 'T'},
 		{"evlib", required_argument, NULL, 'e'},
+		{"send", required_argument, NULL, 'S'},
 		{"label", required_argument, NULL, 'L'},
 		{"dump", required_argument, NULL, 'D'},
 		{"help", no_argument, NULL, 'h'},
@@ -1141,6 +1155,9 @@ static int parse_args(int argc, char **argv)
 			break;
 		case 'e':
 			opt.evlib_ev = !strcmp(optarg, "ev");
+			break;
+		case 'S':
+			opt.direct = strcmp(optarg, "writable") != 0;
 			break;
 		case 'L':
 			opt.label = optarg;

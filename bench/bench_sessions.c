@@ -12,20 +12,10 @@
  * noisy: compare builds alternately in one run, never against a figure.
  */
 #include <getopt.h>
-#include <math.h>
-#include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
 
+#define BENCH_NAME "bench-sessions"
+#include "bench_common.h"
 #include "visemed/analyser.h"
-
-static double cpu_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
-}
 
 /* 10 s of a voiced speech-like signal: 12 harmonics of an F0 gliding
  * between 120 and 200 Hz, amplitude-modulated at 3.5 Hz (as bench/loadgen). */
@@ -80,16 +70,16 @@ int main(int argc, char **argv)
 		return 1;
 	struct vm_analyser_config c;
 	vm_analyser_config_init(&c, rate);
-	double t0 = cpu_s();
+	double t0 = cpu_now();
 	for (int i = 0; i < n; i++)
 		if (vm_analyser_new(&c, &a[i]) < 0) {
 			fprintf(stderr, "bench-sessions: vm_analyser_new failed\n");
 			return 1;
 		}
-	double t_new = cpu_s() - t0;
+	double t_new = cpu_now() - t0;
 
 	size_t pieces = (size_t)(secs / 0.02), at = 0;
-	t0 = cpu_s();
+	t0 = cpu_now();
 	for (size_t k = 0; k < pieces; k++) {
 		if (at + piece > total)
 			at = 0;
@@ -97,7 +87,7 @@ int main(int argc, char **argv)
 			vm_analyser_push_s16(a[i], sig + at, piece);
 		at += piece;
 	}
-	double t_push = cpu_s() - t0;
+	double t_push = cpu_now() - t0;
 	double audio_s = (double)pieces * 0.02;
 	printf("bench-sessions: %d analysers at %.0f Hz, %.2f s of audio each in 20 ms pieces\n",
 	       n, rate, audio_s);

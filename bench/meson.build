@@ -20,7 +20,7 @@ endif
 # bench-sessions: N analysers at once, as N daemon sessions run them (x real
 # time per analyser with the caches shared, creation cost).
 executable('bench-sessions', files('bench_sessions.c'),
-  dependencies: [core_dep, m_dep],
+  dependencies: [core_dep, sndfile_dep, m_dep],
   install: false,
   build_by_default: true)
 

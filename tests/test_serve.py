@@ -340,28 +340,30 @@ class Daemon:
         with open(self.err_path, errors="replace") as f:
             return f.read()
 
+    def _log_line(self, needle, deadline, after):
+        """The first stderr line (from byte offset `after`) containing
+        needle, or None; fails once the deadline has passed without one."""
+        text = self.stderr()[after:]
+        for line in text.splitlines():
+            if needle in line:
+                return line
+        assert time.monotonic() < deadline, f"no {needle!r} in the log: {text[-2000:]}"
+        return None
+
     def wait_log(self, needle, timeout=10.0, after=0):
         """Waits for a line containing needle in stderr (from byte offset
         `after`); returns the line."""
         deadline = time.monotonic() + timeout
-        while True:
-            text = self.stderr()[after:]
-            for line in text.splitlines():
-                if needle in line:
-                    return line
-            assert time.monotonic() < deadline, f"no {needle!r} in the log: {text[-2000:]}"
+        while (line := self._log_line(needle, deadline, after)) is None:
             time.sleep(0.05)
+        return line
 
     async def await_log(self, needle, timeout=10.0, after=0):
         """wait_log without blocking the clients' event loop."""
         deadline = time.monotonic() + timeout
-        while True:
-            text = self.stderr()[after:]
-            for line in text.splitlines():
-                if needle in line:
-                    return line
-            assert time.monotonic() < deadline, f"no {needle!r} in the log: {text[-2000:]}"
+        while (line := self._log_line(needle, deadline, after)) is None:
             await asyncio.sleep(0.05)
+        return line
 
     def rss_kb(self):
         with open(f"/proc/{self.proc.pid}/status") as f:

@@ -20,6 +20,7 @@ lws_dep = dependency('libwebsockets', required: get_option('daemon'))
 portaudio_dep = dependency('portaudio-2.0', required: get_option('portaudio'))
 systemd_dep = dependency('libsystemd', required: get_option('systemd'))
 libev_dep = cc.find_library('ev', has_headers: ['ev.h'], required: get_option('libev'))
+uring_dep = dependency('liburing', required: get_option('io_uring'))
 python = find_program('/usr/bin/python3', 'python3')
 
 inc = include_directories('include', 'src')

@@ -55,7 +55,7 @@ session_dep = declare_dependency(link_with: libsession, dependencies: [core_dep,
 
 # The daemon: the only code that includes libwebsockets.h and portaudio.h.
 if lws_dep.found()
-  daemon_sources = files('server.c', 'sockstat.c', 'notify.c', 'cmd_serve.c')
+  daemon_sources = files('server.c', 'sendq.c', 'sockstat.c', 'notify.c', 'cmd_serve.c')
   daemon_args = ['-DVM_HAVE_DAEMON=1']
   daemon_deps = [session_dep, lws_dep]
   if portaudio_dep.found()
@@ -67,6 +67,11 @@ if lws_dep.found()
   if libev_dep.found()
     daemon_args += '-DVM_HAVE_LIBEV=1'
     daemon_deps += libev_dep
+  endif
+  # the tick's frames in one system call per batch
+  if uring_dep.found()
+    daemon_args += '-DVM_HAVE_URING=1'
+    daemon_deps += uring_dep
   endif
   if systemd_dep.found()
     daemon_args += '-DVM_HAVE_SYSTEMD=1'

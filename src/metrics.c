@@ -59,6 +59,15 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	metric(&o, "visemed_frames_dropped_total", "counter",
 	       "Frames replaced by a newer one before a slow consumer took them.",
 	       m->frames_dropped);
+	metric(&o, "visemed_frames_batched_total", "counter",
+	       "Frames written from the tick in batches (io_uring), many per system call.",
+	       m->frames_batched);
+	metric(&o, "visemed_frame_batch_syscalls_total", "counter",
+	       "System calls that wrote the batched frames.", m->batch_syscalls);
+	metric(&o, "visemed_frames_partial_total", "counter",
+	       "Batched frames a socket took only part of; the rest went out before anything "
+	       "else.",
+	       m->frames_partial);
 	metric(&o, "visemed_ring_overruns_total", "counter",
 	       "Captured samples dropped because the capture ring was full.", m->ring_overruns);
 	metric(&o, "visemed_log_lines_suppressed_total", "counter",

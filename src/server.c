@@ -10,7 +10,9 @@
  *   - a signalfd for SIGTERM, SIGINT and SIGHUP;
  * Outgoing data per connection: a one-frame slot (latest frame wins) and a
  * short queue of control messages, all preallocated when it connects; a
- * consumer that takes nothing for client_max_lag_s is closed.
+ * consumer that takes nothing for client_max_lag_s is closed.  The tick's
+ * frames go straight to their sockets, many per system call on io_uring
+ * (sendq.h) when the kernel allows it.
  */
 #include <errno.h>
 #include <math.h>
@@ -30,6 +32,7 @@
 
 #include "metrics.h"
 #include "notify.h"
+#include "sendq.h"
 #include "server.h"
 #include "session.h"
 #include "sockstat.h"
@@ -44,6 +47,7 @@
 #define SHUTDOWN_GRACE_NS (NS * 9 / 10)
 #define CAPTURE_CHUNK 4096
 #define STALL_CHECK_TICKS 24 /* ticks between looks for stalled clients */
+#define SENDQ_BATCH 64       /* frames per io_uring submission */
 
 struct conn {
 	struct lws *wsi;
@@ -54,6 +58,8 @@ struct conn {
 	unsigned char *frame; /* LWS_PRE + frame_cap */
 	size_t frame_cap, frame_len;
 	bool frame_pending;
+	bool in_flight;          /* queued in srv.sendq, result not yet known */
+	size_t flight_hdr;       /* its WebSocket header, before frame + LWS_PRE */
 	unsigned char *ctrl[CTRL_SLOTS]; /* LWS_PRE + CTRL_MAX each */
 	size_t ctrl_len[CTRL_SLOTS];
 	/* messages leave in the order they were queued ("ended" after the
@@ -97,6 +103,8 @@ struct server {
 	int64_t stop_deadline_ns;
 	int exit_code;
 	struct vm_notify *notify;
+	struct vm_sendq *sendq; /* NULL: each frame through lws_write() */
+	bool batching;          /* in make_frames(): frames go to sendq */
 #ifdef VM_HAVE_PORTAUDIO
 	struct vm_capture *capture;
 	bool capture_was_up;
@@ -115,22 +123,89 @@ static int64_t now_ns(void)
 
 /* ---- outgoing ---- */
 
+/* The header of an unmasked final text frame of len bytes (RFC 6455 5.2),
+ * written just before the payload at p; returns its length. */
+static size_t ws_text_header(unsigned char *p, size_t len)
+{
+	if (len < 126) {
+		p[-2] = 0x81;
+		p[-1] = (unsigned char)len;
+		return 2;
+	}
+	if (len < 65536) {
+		p[-4] = 0x81;
+		p[-3] = 126;
+		p[-2] = (unsigned char)(len >> 8);
+		p[-1] = (unsigned char)len;
+		return 4;
+	}
+	p[-10] = 0x81;
+	p[-9] = 127;
+	for (int i = 0; i < 8; i++)
+		p[-1 - i] = (unsigned char)((uint64_t)len >> (8 * i));
+	return 10;
+}
+
 /* A paced frame is written straight from the tick when nothing else waits
  * for this connection: it leaves at the tick's time, not after whatever the
- * next pass of the event loop brings, and costs no extra pass.  A short
- * write is kept by libwebsockets (lws_partial_buffered) and finished on
- * POLLOUT; until then frames take the slot. */
+ * next pass of the event loop brings, and costs no extra pass.  In the tick
+ * it joins the io_uring batch (frame_sent() has its result); a short write
+ * is kept by libwebsockets (lws_partial_buffered) and finished on POLLOUT
+ * before anything else; until then frames take the slot. */
 static bool conn_write_now(struct conn *c, const char *msg, size_t len)
 {
-	if (c->frame_pending || c->ctrl_n || c->close_after || len > c->frame_cap ||
-	    lws_partial_buffered(c->wsi))
+	if (c->frame_pending || c->ctrl_n || c->close_after || c->in_flight ||
+	    len > c->frame_cap || lws_partial_buffered(c->wsi))
 		return false;
-	memcpy(c->frame + LWS_PRE, msg, len);
-	if (lws_write(c->wsi, c->frame + LWS_PRE, len, LWS_WRITE_TEXT) < (int)len) {
+	unsigned char *payload = c->frame + LWS_PRE;
+	memcpy(payload, msg, len);
+	if (srv.batching) {
+		/* the WebSocket framing libwebsockets would add: no extension
+		 * is negotiated, and a server does not mask */
+		c->flight_hdr = ws_text_header(payload, len);
+		c->frame_len = len;
+		c->in_flight = true;
+		vm_sendq_add(srv.sendq, lws_get_socket_fd(c->wsi), payload - c->flight_hdr,
+			     c->flight_hdr + len, c);
+		return true;
+	}
+	if (lws_write(c->wsi, payload, len, LWS_WRITE_TEXT) < (int)len) {
 		c->closing = true; /* the socket failed: close it from its callback */
 		lws_callback_on_writable(c->wsi);
 	}
 	return true;
+}
+
+/* The result of a batched frame (vm_sendq_done_fn). */
+static void frame_sent(void *tag, int result, void *arg)
+{
+	(void)arg;
+	struct conn *c = tag;
+	size_t total = c->flight_hdr + c->frame_len;
+	c->in_flight = false;
+	vm_metrics.frames_batched++;
+	if (result == (int)total)
+		return;
+	if (result == -EAGAIN || result == -EWOULDBLOCK) {
+		/* the socket took nothing: the frame waits in the slot */
+		c->frame_pending = true;
+		c->frame_order = ++c->queued;
+		if (!c->waiting_since_ns)
+			c->waiting_since_ns = now_ns();
+		lws_callback_on_writable(c->wsi);
+		return;
+	}
+	if (result > 0) {
+		/* The rest of the frame must leave before any other byte:
+		 * libwebsockets keeps it and drains it first (a raw write on
+		 * a WebSocket connection is lws_issue_raw()). */
+		vm_metrics.frames_partial++;
+		unsigned char *rest = c->frame + LWS_PRE - c->flight_hdr + result;
+		if (lws_write(c->wsi, rest, total - (size_t)result, LWS_WRITE_RAW) >= 0)
+			return;
+	}
+	c->closing = true; /* the socket failed: close it from its callback */
+	lws_callback_on_writable(c->wsi);
 }
 
 static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
@@ -545,10 +620,16 @@ static void make_frames(int64_t tick_ns, int64_t t0)
 {
 	int64_t budget_end = t0 + srv.tick_period_ns;
 	bool in_budget = true;
+	srv.batching = srv.sendq != NULL;
 	for (size_t i = 0; i < srv.n_sessions; i++) {
 		if (vm_session_tick_ex(srv.sessions[i], tick_ns, in_budget) && in_budget &&
 		    now_ns() > budget_end)
 			in_budget = false;
+	}
+	if (srv.batching) {
+		vm_sendq_flush(srv.sendq);
+		srv.batching = false;
+		vm_metrics.batch_syscalls = vm_sendq_stats(srv.sendq).syscalls;
 	}
 	if (!in_budget)
 		vm_metrics.ticks_over_budget++;
@@ -647,6 +728,9 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 		break;
 	case LWS_CALLBACK_SERVER_WRITEABLE:
 		return conn_writable(c);
+	case LWS_CALLBACK_WS_PEER_INITIATED_CLOSE:
+		c->closing = true; /* nothing more may follow its close */
+		break;
 	case LWS_CALLBACK_CLOSED:
 		conn_destroy(c);
 		break;
@@ -842,6 +926,19 @@ static void create_context(struct lws_context_creation_info *info)
 	srv.ctx = lws_create_context(info);
 }
 
+/* The tick's frames in batches on io_uring when the build and the kernel
+ * have it and VISEMED_IO_URING is not "0"; else one lws_write() each. */
+static void start_batching(void)
+{
+	const char *want = getenv("VISEMED_IO_URING");
+	if (want && !strcmp(want, "0"))
+		return;
+	char why[128];
+	srv.sendq = vm_sendq_new(SENDQ_BATCH, frame_sent, NULL, why, sizeof why);
+	if (!srv.sendq)
+		fprintf(stderr, "visemed: frames are written one system call each (%s)\n", why);
+}
+
 int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 		  void (*overrides)(struct vm_server_config *c, void *arg), void *arg)
 {
@@ -913,6 +1010,7 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 		goto out;
 	}
 #endif
+	start_batching();
 	write_port_file();
 	fprintf(stderr, "visemed: serving on %s:%d (WebSocket /v1/sessions/{id}, /healthz, "
 			"/metrics)\n",
@@ -932,6 +1030,7 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 out:
 	if (srv.ctx)
 		lws_context_destroy(srv.ctx);
+	vm_sendq_free(srv.sendq);
 #ifdef VM_HAVE_LIBEV
 	if (srv.ev)
 		ev_loop_destroy(srv.ev);

@@ -1543,6 +1543,75 @@ def test_stalled_client():
         arun(main(d))
 
 
+def test_slow_reader_gets_a_whole_stream():
+    """A consumer that reads, but slower than the frames come: the daemon's
+    socket fills, frames then meet a full or nearly full socket (a write of
+    part of a frame, whose rest must leave before anything else, or none),
+    the slot drops older frames, and what reaches the client is still a
+    valid WebSocket stream of whole messages in order.  On the io_uring
+    batch and on one send() per frame."""
+    cfg = {"limits": {"client_max_lag_s": 5}}
+    sp = speech("long")
+
+    async def main(d, how, batching):
+        d.drops_expected = True
+        p = await Client.open(d.url("slow"), "producer")
+        s = raw_ws_connect(d.port, "/v1/sessions/slow", rcvbuf=2048)
+        m0 = d.metrics()
+        prod = asyncio.ensure_future(utterance(p, sp, "realtime", stream=True))
+        raw = b""
+        s.setblocking(False)
+        t0 = time.monotonic()
+        # 4 s taking 600 bytes every 0.2 s (the frames come at ~20 kB/s) ...
+        while time.monotonic() - t0 < 4.0:
+            await asyncio.sleep(0.2)
+            try:
+                raw += s.recv(600)
+            except BlockingIOError:
+                pass
+        m_slow = d.metrics()
+        # ... then everything, until "ended"
+        while b'"type":"ended"' not in raw and time.monotonic() - t0 < 60:
+            await asyncio.sleep(0.01)
+            try:
+                b = s.recv(65536)
+                if not b:
+                    break
+                raw += b
+            except BlockingIOError:
+                pass
+        await prod
+        await p.next("ended", timeout=30)
+        s.close()
+        m1 = d.metrics()
+        msgs = parse_server_frames(raw)  # raises on a message cut or spliced
+        assert msgs[0]["type"] == "ready" and msgs[-1]["type"] == "ended", (msgs[0], msgs[-1])
+        frames = [m for m in msgs if m["type"] == "frame"]
+        seqs = [m["seq"] for m in frames]
+        assert all(b > a for a, b in zip(seqs, seqs[1:])), "frames out of order"
+        for m in frames:
+            assert abs(m["t"] - m["seq"] / FPS) < 1e-5, m
+        assert seqs[-1] == p.frames()[-1]["seq"], (seqs[-1], p.frames()[-1]["seq"])
+        dropped = m_slow["visemed_frames_dropped_total"] - m0["visemed_frames_dropped_total"]
+        partial = m1["visemed_frames_partial_total"] - m0["visemed_frames_partial_total"]
+        batched = m1["visemed_frames_batched_total"] - m0["visemed_frames_batched_total"]
+        note(f"slow reader ({how}): {len(frames)} of {len(p.frames())} frames reached it, "
+             f"{dropped:.0f} dropped while it was slow, {partial:.0f} written in part, "
+             f"{batched:.0f} batched")
+        assert dropped > 0, "the socket never filled: the test did not test anything"
+        assert d.rejected(m1).get("too_slow", 0) == d.rejected(m0).get("too_slow", 0)
+        assert (batched > 0) == batching, batched
+        assert_seq(p.frames(), "the producer", 0)
+        await p.close()
+
+    for how, env in (("io_uring", None), ("send", {"VISEMED_IO_URING": "0"})):
+        with Daemon(cfg, env=env) as d:
+            batching = how == "io_uring" and "one system call each" not in d.stderr()
+            if how == "io_uring" and not batching:
+                note("io_uring unavailable here: " + d.stderr().strip())
+            arun(main(d, how, batching))
+
+
 # ---------------------------------------------------------------------------
 # 8. SIGTERM
 
@@ -1790,7 +1859,8 @@ TESTS = [test_http_healthz_metrics_404, test_realtime_frame_rate_and_order,
          test_concurrent_sessions_no_crosstalk,
          test_watchers_of_one_session, test_frames_false_is_per_utterance, test_bad_input,
          test_error_burst_every_message_answered, test_limits_sessions_clients_paths,
-         test_phoneme_queue_limit, test_stalled_client, test_sigterm_closes_clients_and_exits,
+         test_phoneme_queue_limit, test_stalled_client, test_slow_reader_gets_a_whole_stream,
+         test_sigterm_closes_clients_and_exits,
          test_sighup_reload, test_sighup_raise_max_sessions, test_idle_timeout,
          test_emotion_changes_later_frames]
 

@@ -1,0 +1,49 @@
+/* visemed — the frames of one tick, written to their sockets in one system
+ * call (Linux io_uring).
+ *
+ * A paced frame is one small write to one socket; at 60 Hz and hundreds of
+ * sessions the daemon spends more on entering the kernel than on the frames
+ * (a send() is ~1 µs of entry and exit on a virtual machine, before any TCP
+ * work).  The tick queues each frame here and submits them all together;
+ * every send is non-blocking (MSG_DONTWAIT), so it completes inside the
+ * submission and its result is known before the tick goes on.
+ *
+ * Without liburing at build time, or when the kernel refuses io_uring
+ * (kernel.io_uring_disabled, a seccomp filter), vm_sendq_new() returns NULL
+ * and the caller writes each frame itself.
+ */
+#ifndef VISEMED_SENDQ_H
+#define VISEMED_SENDQ_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+struct vm_sendq;
+
+/* The result of one queued send: bytes written (possibly fewer than asked),
+ * or -errno (-EAGAIN: the socket took nothing). */
+typedef void (*vm_sendq_done_fn)(void *tag, int result, void *arg);
+
+/* A queue of up to `entries` sends whose results go to done(tag, result,
+ * arg); NULL when io_uring is unavailable (why, for the log, in `why`). */
+struct vm_sendq *vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, char *why,
+			      size_t why_len);
+void vm_sendq_free(struct vm_sendq *q);
+
+/* Queues len bytes at buf for socket fd.  buf must stay unchanged until its
+ * result is reported: at the next vm_sendq_flush(), or in this call when the
+ * queue was full (it is flushed first). */
+void vm_sendq_add(struct vm_sendq *q, int fd, const void *buf, size_t len, void *tag);
+
+/* Submits every queued send and reports each result to done() (in no
+ * particular order).  Returns how many sends were reported. */
+unsigned vm_sendq_flush(struct vm_sendq *q);
+
+/* Counters since vm_sendq_new(), for /metrics. */
+struct vm_sendq_stats {
+	unsigned long long sends;    /* sends reported */
+	unsigned long long syscalls; /* io_uring_enter() calls they took */
+};
+struct vm_sendq_stats vm_sendq_stats(const struct vm_sendq *q);
+
+#endif

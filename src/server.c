@@ -46,7 +46,10 @@
 #define CTRL_MAX 1024
 #define SHUTDOWN_GRACE_NS (NS * 9 / 10)
 #define CAPTURE_CHUNK 4096
-#define STALL_CHECK_TICKS 24 /* ticks between looks for stalled clients */
+/* Looks for stalled clients: every eighth of client_max_lag_s, at most
+ * every 0.1 s (each look costs a system call per connection). */
+#define STALL_CHECK_MIN_NS (NS / 10)
+#define STALL_CHECK_PARTS 8
 #define SENDQ_BATCH 64       /* frames per io_uring submission */
 
 struct conn {
@@ -98,7 +101,7 @@ struct server {
 	int timer_fd, signal_fd;
 	int64_t tick_next_ns, tick_period_ns; /* the timer's next nominal expiry */
 	size_t analyse_from;      /* first session of the next tick's ingest */
-	unsigned ticks_since_check;
+	int64_t next_stall_check_ns;
 	bool stopping;
 	int64_t stop_deadline_ns;
 	int exit_code;
@@ -671,8 +674,9 @@ static void on_tick(void)
 #endif
 	make_frames(tick_ns, t0);
 	analyse_received(t0);
-	if (srv.ticks_since_check++ >= STALL_CHECK_TICKS) {
-		srv.ticks_since_check = 0;
+	if (t0 >= srv.next_stall_check_ns) {
+		int64_t every = (int64_t)(srv.cfg.client_max_lag_s * NS) / STALL_CHECK_PARTS;
+		srv.next_stall_check_ns = t0 + (every > STALL_CHECK_MIN_NS ? every : STALL_CHECK_MIN_NS);
 		check_stalled(t0);
 	}
 	drop_expired_sessions(t0);

@@ -84,7 +84,7 @@ static void kaiser_destroy(struct vm_shared *e)
 	free(k);
 }
 
-static struct vm_shared_cache kaisers = VM_SHARED_CACHE(kaiser_create, kaiser_destroy);
+static struct vm_shared_cache kaisers = VM_SHARED_CACHE(kaiser_create, kaiser_destroy, 0);
 
 struct vm_intensity *vm_intensity_new(double sample_rate_hz, double f0_min_hz)
 {

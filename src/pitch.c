@@ -66,8 +66,8 @@ struct vm_pitch {
 	int N, half, nfft, period, halfperiod, min_lag, max_lag, ixmax;
 	const float *window;   /* N (tab) */
 	const float *window_r; /* normalised window autocorrelation, 0..ixmax (tab) */
-	float *frame;   /* nfft, FFT input */
-	float *ac;      /* nfft, inverse FFT output */
+	float *frame;   /* nfft, FFT input (tab: shared with the thread's analysers) */
+	float *ac;      /* nfft, inverse FFT output (tab) */
 	fftwf_complex *spec;
 	float *x;       /* N, raw window (when it wraps around the ring) */
 	double *score;  /* maxc: scores of the candidates being listed */
@@ -105,13 +105,16 @@ static void *xcalloc(size_t n, size_t size, int *failed)
 	return p;
 }
 
-/* Constant tables, computed once per (sample rate, pitch floor) -- all that
- * they depend on -- and shared by the analysers of that configuration: the
- * decimation filter, the Hann window and its autocorrelation, and the FFT
- * plans (executed on each analyser's own arrays, which fftwf_malloc aligns
- * as the planning arrays were).  The list is guarded by a mutex taken only
- * by vm_pitch_new() and vm_pitch_free(); FFTW's planner is called under it
- * too. */
+/* Tables computed once per (sample rate, pitch floor) -- all that they
+ * depend on -- and thread, and shared by that thread's analysers of that
+ * configuration: the decimation filter, the Hann window and its
+ * autocorrelation, the FFT plans, and the FFT's input, spectrum and output
+ * arrays, which the analysers use in turn (one frame's autocorrelation is
+ * finished before the next starts).  Shared, the arrays stay in the cache
+ * when hundreds of sessions analyse one after the other: measured 5-18 %
+ * faster with 1000 analysers (bench-sessions).  The list is guarded by a
+ * mutex taken only by vm_pitch_new() and vm_pitch_free(); FFTW's planner is
+ * called under it too. */
 struct pitch_tables {
 	struct vm_shared shared; /* first: the cache's entry and key */
 	float *fir;       /* 2K + 1 */
@@ -119,6 +122,10 @@ struct pitch_tables {
 	float *window;    /* N */
 	float *window_r;  /* ixmax + 1 */
 	fftwf_plan fwd, inv;
+	/* scratch of the thread's analysers: FFT input (nfft; zero from N on,
+	 * which the r2c transform preserves), output (nfft), spectrum */
+	float *frame, *ac;
+	fftwf_complex *spec;
 };
 
 
@@ -153,6 +160,9 @@ static void tables_destroy(struct vm_shared *e)
 	free(t->tap_at);
 	free(t->window);
 	free(t->window_r);
+	fftwf_free(t->frame);
+	fftwf_free(t->ac);
+	fftwf_free(t->spec);
 	free(t);
 }
 
@@ -171,9 +181,10 @@ static struct vm_shared *tables_create(double sample_rate_hz, double f0_min_hz, 
 	t->tap_at = xcalloc((size_t)(2 * p->K + 1), sizeof *t->tap_at, &failed);
 	t->window = xcalloc((size_t)p->N, sizeof(float), &failed);
 	t->window_r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
-	float *frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
-	float *ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
-	fftwf_complex *spec = fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
+	float *frame = t->frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
+	float *ac = t->ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
+	fftwf_complex *spec = t->spec =
+		fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
 	if (failed || !frame || !ac || !spec)
 		goto fail;
 	t->fwd = fftwf_plan_dft_r2c_1d(p->nfft, frame, spec, FFTW_ESTIMATE);
@@ -210,19 +221,15 @@ static struct vm_shared *tables_create(double sample_rate_hz, double f0_min_hz, 
 	autocorrelate_with(t, p->nfft, frame, spec, ac);
 	for (int i = 0; i <= p->ixmax; i++)
 		t->window_r[i] = ac[i] / ac[0];
-	fftwf_free(frame);
-	fftwf_free(ac);
-	fftwf_free(spec);
+	for (int i = 0; i < p->nfft; i++)
+		frame[i] = 0.0f;
 	return &t->shared;
 fail:
-	fftwf_free(frame);
-	fftwf_free(ac);
-	fftwf_free(spec);
 	tables_destroy(&t->shared);
 	return NULL;
 }
 
-static struct vm_shared_cache tables = VM_SHARED_CACHE(tables_create, tables_destroy);
+static struct vm_shared_cache tables = VM_SHARED_CACHE(tables_create, tables_destroy, 1);
 
 struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 {
@@ -325,23 +332,18 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 			goto fail;
 		}
 	}
-	p->frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
-	p->ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
-	p->spec = fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
-	if (failed || !p->frame || !p->ac || !p->spec)
+	if (failed)
 		goto fail;
 	p->tab = (struct pitch_tables *)vm_shared_get(&tables, c->sample_rate_hz, c->f0_min_hz, p);
 	if (!p->tab)
 		goto fail;
+	p->frame = p->tab->frame;
+	p->ac = p->tab->ac;
+	p->spec = p->tab->spec;
 	p->fir = p->tab->fir;
 	p->tap_at = p->tab->tap_at;
 	p->window = p->tab->window;
 	p->window_r = p->tab->window_r;
-	/* The zero padding of the FFT input is written once: the r2c
-	 * transform preserves its input. */
-	for (int i = 0; i < p->nfft; i++)
-		p->frame[i] = 0.0f;
-
 	for (int j = 0; j < 2 * SINC_HALF; j++) {
 		double sg = j % 2 ? -1.0 : 1.0;
 		p->taper_sign[j] = sg;
@@ -361,9 +363,6 @@ void vm_pitch_free(struct vm_pitch *p)
 	if (!p)
 		return;
 	vm_shared_put(&tables, p->tab ? &p->tab->shared : NULL);
-	fftwf_free(p->frame);
-	fftwf_free(p->ac);
-	fftwf_free(p->spec);
 	if (p->slots) {
 		struct slot *sl = &p->slots[0];
 		free(sl->freq);

@@ -21,9 +21,11 @@
  * Frame n stands for media time (n + 0.5) * time_step_s: the centre of its
  * analysis windows, counted from the first sample pushed.
  *
- * Thread safety: an analyser is owned by one thread at a time; nothing is
- * shared between analysers except FFTW plans, which are created on the
- * creating thread.
+ * Thread safety: an analyser is used on the thread that created it.  The
+ * analysers one thread creates share read-only tables, FFTW plans and the
+ * FFT's scratch arrays (they take turns with them, so they stay in the
+ * cache); analysers of different threads share nothing but the read-only
+ * tables.
  *
  * Real-time safety: all memory is allocated in vm_analyser_new().  The
  * functions marked [RT] never allocate, lock, log or do I/O, and take time

@@ -102,6 +102,7 @@ struct server {
 	int64_t tick_next_ns, tick_period_ns; /* the timer's next nominal expiry */
 	size_t analyse_from;      /* first session of the next tick's ingest */
 	int64_t next_stall_check_ns;
+	int64_t next_expiry_check_ns;
 	bool stopping;
 	int64_t stop_deadline_ns;
 	int exit_code;
@@ -679,7 +680,10 @@ static void on_tick(void)
 		srv.next_stall_check_ns = t0 + (every > STALL_CHECK_MIN_NS ? every : STALL_CHECK_MIN_NS);
 		check_stalled(t0);
 	}
-	drop_expired_sessions(t0);
+	if (t0 >= srv.next_expiry_check_ns) { /* idle timeouts are seconds */
+		srv.next_expiry_check_ns = t0 + NS / 4;
+		drop_expired_sessions(t0);
+	}
 	vm_notify_watchdog(srv.notify, t0);
 	double dt = (double)(now_ns() - t0) / NS;
 	vm_metrics.tick_seconds_sum += dt;

@@ -57,7 +57,7 @@ struct vm_pitch {
 	int K;          /* FIR half length */
 	struct pitch_tables *tab; /* shared constant tables and FFT plans */
 	const float *fir;  /* 2K + 1 taps (tab) */
-	float *feed_x;  /* D polyphase components of the FIR input */
+	float *feed_x;  /* D polyphase components of the FIR input (tab) */
 	size_t phase_len; /* floats per component */
 	const size_t *tap_at; /* 2K + 1: where tap k reads (tab) */
 	struct vm_history dec;
@@ -69,11 +69,11 @@ struct vm_pitch {
 	float *frame;   /* nfft, FFT input (tab: shared with the thread's analysers) */
 	float *ac;      /* nfft, inverse FFT output (tab) */
 	fftwf_complex *spec;
-	float *x;       /* N, raw window (when it wraps around the ring) */
-	double *score;  /* maxc: scores of the candidates being listed */
+	float *x;       /* N, raw window when it wraps around the ring (tab) */
+	double *score;  /* maxc: scores of the candidates being listed (tab) */
 	/* sinc interpolation: tap j's sign (-1)^j, and (-1)^j cos / (-1)^j sin
-	 * of j pi / SINC_HALF */
-	double taper_sign[2 * SINC_HALF], taper_c[2 * SINC_HALF], taper_s[2 * SINC_HALF];
+	 * of j pi / SINC_HALF (tab) */
+	const double *taper_sign, *taper_c, *taper_s;
 
 	/* sliding maximum of frame peaks (monotonic deque) */
 	struct dq_entry {
@@ -126,6 +126,13 @@ struct pitch_tables {
 	 * which the r2c transform preserves), output (nfft), spectrum */
 	float *frame, *ac;
 	fftwf_complex *spec;
+	/* more scratch of the thread's analysers: the decimation's polyphase
+	 * input (phase_len * D), a wrapped window (N), candidate scores (as
+	 * many as the largest pitch ceiling allows) */
+	float *feed_x, *x;
+	double *score;
+	/* constants of the sinc interpolation (see struct vm_pitch) */
+	double taper_sign[2 * SINC_HALF], taper_c[2 * SINC_HALF], taper_s[2 * SINC_HALF];
 };
 
 
@@ -163,6 +170,9 @@ static void tables_destroy(struct vm_shared *e)
 	fftwf_free(t->frame);
 	fftwf_free(t->ac);
 	fftwf_free(t->spec);
+	free(t->feed_x);
+	free(t->x);
+	free(t->score);
 	free(t);
 }
 
@@ -181,6 +191,20 @@ static struct vm_shared *tables_create(double sample_rate_hz, double f0_min_hz, 
 	t->tap_at = xcalloc((size_t)(2 * p->K + 1), sizeof *t->tap_at, &failed);
 	t->window = xcalloc((size_t)p->N, sizeof(float), &failed);
 	t->window_r = xcalloc((size_t)p->ixmax + 1, sizeof(float), &failed);
+	t->feed_x = xcalloc(p->phase_len * (size_t)p->D, sizeof(float), &failed);
+	t->x = xcalloc((size_t)p->N, sizeof(float), &failed);
+	/* the most candidates of any pitch ceiling (at most half the
+	 * decimated rate) with this floor */
+	int maxc = (int)floor(0.5 * p->fs_d / p->f0_min);
+	if (maxc < 15)
+		maxc = 15; /* as in vm_pitch_new() */
+	t->score = xcalloc((size_t)maxc, sizeof(double), &failed);
+	for (int j = 0; j < 2 * SINC_HALF; j++) {
+		double sg = j % 2 ? -1.0 : 1.0;
+		t->taper_sign[j] = sg;
+		t->taper_c[j] = sg * cos(j * M_PI / SINC_HALF);
+		t->taper_s[j] = sg * sin(j * M_PI / SINC_HALF);
+	}
 	float *frame = t->frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
 	float *ac = t->ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
 	fftwf_complex *spec = t->spec =
@@ -261,9 +285,6 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	/* Decimation: 2K + 1 taps (see tables_create()). */
 	p->K = p->D == 1 ? 0 : 8 * p->D;
 	p->phase_len = (size_t)FEED_BLOCK + (size_t)(2 * p->K / p->D) + 16;
-	p->feed_x = xcalloc(p->phase_len * (size_t)p->D, sizeof(float), &failed);
-	if (failed)
-		goto fail;
 
 	/* Window geometry as in Praat: an even number of samples spanning
 	 * three periods of the pitch floor. */
@@ -286,8 +307,6 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	size_t dec_cap = vm_pow2_ceil((size_t)(4 * p->N + 4 * FEED_BLOCK));
 	p->dec.buf = xcalloc(dec_cap, sizeof(float), &failed);
 	p->dec.mask = dec_cap - 1;
-	p->x = xcalloc((size_t)p->N, sizeof(float), &failed);
-	p->score = xcalloc((size_t)p->maxc, sizeof(double), &failed);
 	size_t dq_cap = vm_pow2_ceil((size_t)p->peak_frames + 1);
 	p->dq = xcalloc(dq_cap, sizeof *p->dq, &failed);
 	p->dq_mask = (int64_t)dq_cap - 1;
@@ -344,12 +363,12 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	p->tap_at = p->tab->tap_at;
 	p->window = p->tab->window;
 	p->window_r = p->tab->window_r;
-	for (int j = 0; j < 2 * SINC_HALF; j++) {
-		double sg = j % 2 ? -1.0 : 1.0;
-		p->taper_sign[j] = sg;
-		p->taper_c[j] = sg * cos(j * M_PI / SINC_HALF);
-		p->taper_s[j] = sg * sin(j * M_PI / SINC_HALF);
-	}
+	p->feed_x = p->tab->feed_x;
+	p->x = p->tab->x;
+	p->score = p->tab->score;
+	p->taper_sign = p->tab->taper_sign;
+	p->taper_c = p->tab->taper_c;
+	p->taper_s = p->tab->taper_s;
 
 	vm_pitch_reset(p);
 	return p;
@@ -376,10 +395,7 @@ void vm_pitch_free(struct vm_pitch *p)
 	free(p->slots);
 	free(p->trace);
 	free(p->dq);
-	free(p->x);
-	free(p->score);
 	free(p->dec.buf);
-	free(p->feed_x);
 	free(p);
 }
 

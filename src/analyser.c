@@ -191,6 +191,7 @@ static void advance(struct vm_analyser *a)
 	 * takes long enough to hide the cache misses. */
 	if (a->next < a->limit) {
 		vm_pitch_prefetch(a->pitch);
+		__builtin_prefetch(a->intensity, 0, 3);
 		__builtin_prefetch(&a->track[a->next % a->cap], 1, 3);
 	}
 	vm_pitch_feed(a->pitch, &a->in);
@@ -209,6 +210,29 @@ static void advance(struct vm_analyser *a)
 		if (vm_pitch_analyse(a->pitch, c, &r))
 			store_pitch(a, &r);
 		a->next++;
+	}
+}
+
+/* Appends 16-bit samples to the history, converted to float full scale = 1
+ * (the same values as vm_history_write_s16()), eight at a time so that gcc
+ * vectorises the conversion.  [RT] */
+static void write_s16(struct vm_history *h, const int16_t *restrict x, size_t count)
+{
+	const size_t cap = h->mask + 1;
+	while (count > 0) {
+		size_t at = (size_t)h->n & h->mask;
+		size_t k = count < cap - at ? count : cap - at;
+		float *restrict d = h->buf + at;
+		size_t i = 0;
+		for (; i + 8 <= k; i += 8)
+#pragma GCC unroll 8
+			for (int l = 0; l < 8; l++)
+				d[i + l] = (float)x[i + l] * (1.0f / 32768.0f);
+		for (; i < k; i++)
+			d[i] = (float)x[i] * (1.0f / 32768.0f);
+		h->n += (int64_t)k;
+		x += k;
+		count -= k;
 	}
 }
 
@@ -239,7 +263,7 @@ int vm_analyser_push_s16(struct vm_analyser *a, const int16_t *x, size_t n)
 	a->samples += n;
 	while (n > 0) {
 		size_t k = n < PIECE ? n : PIECE;
-		vm_history_write_s16(&a->in, x, k); /* converted straight into the ring */
+		write_s16(&a->in, x, k); /* converted straight into the ring */
 		advance(a);
 		x += k;
 		n -= k;

@@ -43,7 +43,7 @@ struct slot {
 	double *local; /* local score (Boersma's delta) */
 	double *cum;   /* best path score ending here */
 	int *psi;      /* back pointer into the previous frame */
-	float *r;      /* normalised autocorrelation, lags 0..ixmax */
+	float *r;      /* normalised autocorrelation, lags 0..rlim */
 };
 
 struct vm_pitch {
@@ -64,6 +64,7 @@ struct vm_pitch {
 
 	/* autocorrelation */
 	int N, half, nfft, period, halfperiod, min_lag, max_lag, ixmax;
+	int rlim;       /* r is computed and stored for lags 0..rlim <= ixmax */
 	const float *window;   /* N (tab) */
 	const float *window_r; /* normalised window autocorrelation, 0..ixmax (tab) */
 	float *frame;   /* nfft, FFT input (tab: shared with the thread's analysers) */
@@ -300,6 +301,13 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	if (p->max_lag > p->N)
 		p->max_lag = p->N;
 	p->ixmax = p->N / 2;
+	/* Every lag read from r: the candidates lie below max_lag (r[i + 1],
+	 * sinc taps to floor(i + 0.5) + SINC_HALF), refine() searches within
+	 * one lag of a candidate (taps to max_lag + 1 + SINC_HALF); two more
+	 * for the float rounding of the candidate's frequency. */
+	p->rlim = p->max_lag + SINC_HALF + 3;
+	if (p->rlim > p->ixmax)
+		p->rlim = p->ixmax;
 	p->nfft = 1;
 	while (p->nfft < p->N * 1.5)
 		p->nfft *= 2;
@@ -516,7 +524,7 @@ void vm_pitch_prefetch(const struct vm_pitch *p)
 	prefetch_span(s0->freq, n * sizeof(float), 1);
 	prefetch_span(s0->strength, n * sizeof(float), 1);
 	const struct slot *sl = &p->slots[p->n_frames & (p->nslots - 1)];
-	prefetch_span(sl->r, sizeof(float) * ((size_t)p->ixmax + 1), 1);
+	prefetch_span(sl->r, sizeof(float) * ((size_t)p->rlim + 1), 1);
 	/* sliding peak: the deque's ends */
 	__builtin_prefetch(&p->dq[p->dq_head & p->dq_mask], 0, 3);
 	__builtin_prefetch(&p->dq[(p->dq_tail - 1) & p->dq_mask], 1, 3);
@@ -685,14 +693,14 @@ static void candidates(struct vm_pitch *p, int64_t centre, struct slot *sl, int6
 	double unvoiced = 2.0 - intensity / (p->silence / (1.0 + p->voicing));
 	sl->local[0] = p->voicing + (unvoiced > 0.0 ? unvoiced : 0.0);
 	if (local_peak == 0.0f) {
-		for (int k = 0; k <= p->ixmax; k++)
+		for (int k = 0; k <= p->rlim; k++)
 			sl->r[k] = 0.0f;
 		return;
 	}
 
 	autocorrelate(p);
 	float *r = sl->r;
-	normalise(p->ac, p->window_r, r, p->ixmax + 1);
+	normalise(p->ac, p->window_r, r, p->rlim + 1);
 	r[0] = 1.0f;
 
 	/* Scores of the listed candidates, for replacing the weakest when the

@@ -20,6 +20,17 @@
  *            messages at all, only the daemon's pacing tick, for counting
  *            allocations per tick.
  *
+ * Client messages are written straight from the 1 ms pump (--send direct,
+ * the default): the WebSocket frame is built here (masking key from a
+ * per-process PRNG, not a read of /dev/urandom per frame as lws does) and
+ * written with one send() while libwebsockets holds nothing for the
+ * connection; a short write's tail goes to lws (lws_write LWS_WRITE_RAW,
+ * drained before anything else), a full socket waits for lws's writable
+ * callback.  That is one syscall per message instead of lws's send, urandom
+ * read and epoll_ctl pair.  --send writable is the former way (lws_write()
+ * from the writable callback), --send direct-lws lws_write() from the pump.
+ * The messages and their schedule are the same in every mode.
+ *
  * The audio is a synthetic voiced signal made once: 12 harmonics of an F0
  * gliding between 120 and 200 Hz, amplitude-modulated at a syllable rate.
  * The phonemes cycle through SAMPA "h @ l @U w 3: l d" with durations of
@@ -75,6 +86,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
+#include <sys/random.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/time.h>
@@ -108,6 +120,19 @@ struct mc_counters {
 
 enum mode { STREAM, UPFRONT };
 
+/* How client messages are written (--send):
+ *   SEND_WRITABLE   lws_write() from lws's writable callback: each message
+ *                   costs an epoll_ctl pair (POLLOUT on, off), an epoll
+ *                   wake-up, and a read() of /dev/urandom for the mask;
+ *   SEND_DIRECT_LWS lws_write() straight from the 1 ms pump when lws has
+ *                   nothing buffered (the urandom read stays);
+ *   SEND_DIRECT     from the pump, the frame built here (mask from a
+ *                   per-process PRNG) and written with one send(); a short
+ *                   write's tail is handed to lws (buffered, drained before
+ *                   anything else), a full socket falls back to the
+ *                   writable callback. */
+enum send_mode { SEND_WRITABLE, SEND_DIRECT_LWS, SEND_DIRECT };
+
 static struct {
 	const char *host;
 	int port;
@@ -119,7 +144,8 @@ static struct {
 	const char *malloc_file;
 	int trace;
 	bool evlib_ev;
-	bool direct; /* write from the pump when the socket takes it */
+	enum send_mode send;
+	int sndbuf; /* SO_SNDBUF of each connection; 0: the kernel's */
 	const char *label;
 	const char *dump;
 	bool verbose;
@@ -135,7 +161,7 @@ static struct {
 	.lookahead_ms = 120,
 	.label = "",
 	.evlib_ev = true,
-	.direct = false,
+	.send = SEND_DIRECT,
 };
 
 /* ---- sessions ---- */
@@ -145,6 +171,7 @@ struct sess {
 	char path[48];
 	struct lws *wsi;
 	int64_t connect_at;
+	int64_t next_check; /* the pump looks at it again from then on */
 	bool connecting, established, closed, failed;
 	bool write_req;
 	/* producer */
@@ -189,6 +216,7 @@ static struct {
 	uint64_t tx_msgs_win;
 	int established, closed, failed, ready, errors;
 	int64_t last_tx; /* the last client message sent (upfront: end of upload) */
+	uint64_t raw_sent, raw_short, raw_full; /* SEND_DIRECT: frames, tails to lws, EAGAIN */
 } g;
 
 static const char *const phon_cycle[] = {"h", "@", "l", "@U", "w", "3:", "l", "d"};
@@ -329,16 +357,6 @@ static size_t phonemes_json(char *buf, size_t cap, int m)
 
 /* ---- sending ---- */
 
-static int send_msg(struct sess *s, size_t len, enum lws_write_protocol kind, int64_t now)
-{
-	if (now >= g.t_win && now < g.t_end)
-		g.tx_msgs_win++;
-	g.last_tx = now;
-	if (lws_write(s->wsi, g.tx + LWS_PRE, len, kind) < (int)len)
-		return -1;
-	return 0;
-}
-
 /* Seconds of phonemes wanted by now; audio samples wanted by now. */
 static int phon_due(const struct sess *s, int64_t now)
 {
@@ -370,44 +388,200 @@ static bool wants_tx(const struct sess *s, int64_t now)
 	       s->samples_sent < samples_due(s, now);
 }
 
+/* When wants_tx() (false now) can next be true: never later than that, so
+ * the pump need not evaluate it before (wants_tx() stays the rule). */
+static int64_t next_due(const struct sess *s)
+{
+	if (opt.mode == UPFRONT)
+		return INT64_MAX; /* everything went at once */
+	if (!s->first_audio)
+		return 0;
+	uint64_t chunk = (uint64_t)opt.chunk_ms * RATE / 1000;
+	/* samples_due() > samples_sent from the start of chunk samples_sent / chunk */
+	int64_t audio = s->first_audio +
+			(int64_t)(s->samples_sent / chunk) * ((int64_t)opt.chunk_ms * 1000000);
+	/* phon_due() > phon_sent from phon_sent - 0.5 s; 0.1 ms early against rounding */
+	int64_t phon = s->first_audio + (int64_t)(((double)s->phon_sent - 0.5) * NS) - NS / 10000;
+	return audio < phon ? audio : phon;
+}
+
+/* The masking keys of SEND_DIRECT: xorshift64*, seeded once from getrandom(). */
+static uint64_t mask_rng;
+
+static void mask_rng_seed(void)
+{
+	if (getrandom(&mask_rng, sizeof mask_rng, 0) != (ssize_t)sizeof mask_rng)
+		mask_rng = (uint64_t)now_ns() ^ ((uint64_t)getpid() << 32);
+	if (!mask_rng)
+		mask_rng = 0x9e3779b97f4a7c15ULL;
+}
+
+static uint32_t mask_key(void)
+{
+	mask_rng ^= mask_rng >> 12;
+	mask_rng ^= mask_rng << 25;
+	mask_rng ^= mask_rng >> 27;
+	return (uint32_t)((mask_rng * 0x2545f4914f6cdd1dULL) >> 32);
+}
+
+/* p[i] ^= key[i % 4], eight bytes at a time */
+static void ws_mask(unsigned char *p, size_t len, const unsigned char key[4])
+{
+	uint32_t k32;
+	memcpy(&k32, key, 4);
+	uint64_t k64 = (uint64_t)k32 | (uint64_t)k32 << 32, w;
+	size_t i = 0;
+	for (; i + 8 <= len; i += 8) {
+		memcpy(&w, p + i, 8);
+		w ^= k64;
+		memcpy(p + i, &w, 8);
+	}
+	for (; i < len; i++)
+		p[i] ^= key[i & 3];
+}
+
+/* One client frame (RFC 6455 5.2: FIN, opcode, MASK, length, masking key,
+ * masked payload) around the payload at p, which has LWS_PRE bytes of room
+ * before it, in one send().  1: sent (a short write's tail handed to lws,
+ * which sends it before anything else); 0: nothing sent, the socket is
+ * full; -1: error. */
+static int ws_send_raw(struct sess *s, unsigned char *p, size_t len, int opcode)
+{
+	size_t hl = len < 126 ? 2 : len < 65536 ? 4 : 10;
+	unsigned char *h = p - hl - 4;
+	h[0] = (unsigned char)(0x80 | opcode);
+	if (len < 126) {
+		h[1] = (unsigned char)(0x80 | len);
+	} else if (len < 65536) {
+		h[1] = 0x80 | 126;
+		h[2] = (unsigned char)(len >> 8);
+		h[3] = (unsigned char)len;
+	} else {
+		h[1] = 0x80 | 127;
+		for (int i = 0; i < 8; i++)
+			h[2 + i] = (unsigned char)((uint64_t)len >> (56 - 8 * i));
+	}
+	uint32_t key = mask_key();
+	memcpy(h + hl, &key, 4);
+	ws_mask(p, len, h + hl);
+	size_t total = hl + 4 + len;
+	ssize_t n = send(lws_get_socket_fd(s->wsi), h, total, MSG_DONTWAIT | MSG_NOSIGNAL);
+	if (n == (ssize_t)total) {
+		g.raw_sent++;
+		return 1;
+	}
+	if (n < 0) {
+		if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
+			return -1;
+		g.raw_full++;
+		return 0;
+	}
+	/* lws_issue_raw(): buffered in its buflist_out, POLLOUT until drained */
+	g.raw_sent++;
+	g.raw_short++;
+	return lws_write(s->wsi, h + n, total - (size_t)n, LWS_WRITE_RAW) < 0 ? -1 : 1;
+}
+
+/* Sends the next message due (start, then phonemes due, then audio), with
+ * lws_write() or, raw, with ws_send_raw().  1: sent (or an empty phonemes
+ * message skipped); 0: nothing due, or the socket full (raw); -1: error.
+ * The session's state moves on only when the message went. */
+static int tx_next(struct sess *s, int64_t now, bool raw)
+{
+	unsigned char *p = g.tx + LWS_PRE;
+	size_t cap = g.tx_cap - LWS_PRE, n;
+	enum lws_write_protocol kind = LWS_WRITE_TEXT;
+	enum { START, PHON, AUDIO } what;
+	uint64_t k = 0;
+	if (!s->start_sent) {
+		what = START;
+		n = (size_t)snprintf((char *)p, cap,
+				     "{\"type\":\"start\",\"sample_rate\":%d,\"encoding\":\"s16le\","
+				     "\"channels\":1,\"lookahead_ms\":%d,\"pacing\":\"realtime\"}",
+				     RATE, opt.lookahead_ms);
+	} else if (s->phon_sent < phon_due(s, now)) {
+		what = PHON;
+		n = phonemes_json((char *)p, cap, s->phon_sent);
+		if (!n) { /* too large: skipped, as ever */
+			s->phon_sent++;
+			return 1;
+		}
+	} else {
+		what = AUDIO;
+		uint64_t due = samples_due(s, now);
+		if (s->samples_sent >= due)
+			return 0;
+		uint64_t max = (uint64_t)(opt.mode == UPFRONT ? UPFRONT_MSG_S : MAX_CATCHUP_S) * RATE;
+		k = due - s->samples_sent;
+		if (k > max)
+			k = max;
+		/* the audio loop from samples_sent, in at most two pieces */
+		size_t at = (size_t)(s->samples_sent % g.audio_n), done = 0;
+		while (done < k) {
+			size_t m = g.audio_n - at;
+			if (m > k - done)
+				m = (size_t)(k - done);
+			memcpy(p + 2 * done, g.audio + at, 2 * m);
+			done += m;
+			at = 0;
+		}
+		n = (size_t)k * 2;
+		kind = LWS_WRITE_BINARY;
+	}
+	int r;
+	if (raw)
+		r = ws_send_raw(s, p, n, kind == LWS_WRITE_BINARY ? 2 : 1);
+	else
+		r = lws_write(s->wsi, p, n, kind) < (int)n ? -1 : 1;
+	if (r <= 0)
+		return r;
+	if (now >= g.t_win && now < g.t_end)
+		g.tx_msgs_win++;
+	g.last_tx = now;
+	if (what == START) {
+		s->start_sent = true;
+	} else if (what == PHON) {
+		s->phon_sent++;
+	} else {
+		if (!s->first_audio)
+			s->first_audio = now;
+		s->samples_sent += k;
+	}
+	return 1;
+}
+
+/* What one turn may send at most (raw): start, phonemes and audio due
+ * together, or upfront's messages until the socket is full. */
+#define TX_BURST 64
+
+/* Raw: every message due, while the socket takes them; then the writable
+ * callback if more is due (socket full, or lws holding a tail). */
+static int tx_burst(struct sess *s, int64_t now)
+{
+	for (int i = 0; i < TX_BURST && !lws_partial_buffered(s->wsi); i++) {
+		int r = tx_next(s, now, true);
+		if (r < 0)
+			return -1;
+		if (r == 0)
+			break;
+	}
+	if (wants_tx(s, now_ns())) {
+		s->write_req = true;
+		lws_callback_on_writable(s->wsi);
+	}
+	return 0;
+}
+
 static int on_writable(struct sess *s)
 {
 	s->write_req = false;
 	if (s->closed)
 		return -1;
 	int64_t now = now_ns();
-	char *p = (char *)g.tx + LWS_PRE;
-	size_t cap = g.tx_cap - LWS_PRE;
-	if (!s->start_sent) {
-		size_t n = (size_t)snprintf(p, cap,
-					    "{\"type\":\"start\",\"sample_rate\":%d,\"encoding\":\"s16le\","
-					    "\"channels\":1,\"lookahead_ms\":%d,\"pacing\":\"realtime\"}",
-					    RATE, opt.lookahead_ms);
-		s->start_sent = true;
-		if (send_msg(s, n, LWS_WRITE_TEXT, now) < 0)
-			return -1;
-	} else if (s->phon_sent < phon_due(s, now)) {
-		size_t n = phonemes_json(p, cap, s->phon_sent);
-		s->phon_sent++;
-		if (n && send_msg(s, n, LWS_WRITE_TEXT, now) < 0)
-			return -1;
-	} else {
-		uint64_t due = samples_due(s, now);
-		if (s->samples_sent >= due)
-			return 0;
-		uint64_t max = (uint64_t)(opt.mode == UPFRONT ? UPFRONT_MSG_S : MAX_CATCHUP_S) * RATE;
-		uint64_t k = due - s->samples_sent;
-		if (k > max)
-			k = max;
-		int16_t *out = (int16_t *)(void *)p;
-		for (uint64_t i = 0; i < k; i++)
-			out[i] = g.audio[(s->samples_sent + i) % g.audio_n];
-		if (!s->first_audio)
-			s->first_audio = now;
-		s->samples_sent += k;
-		if (send_msg(s, (size_t)k * 2, LWS_WRITE_BINARY, now) < 0)
-			return -1;
-	}
+	if (opt.send == SEND_DIRECT)
+		return tx_burst(s, now);
+	if (tx_next(s, now, false) < 0)
+		return -1;
 	if (wants_tx(s, now_ns())) {
 		s->write_req = true;
 		lws_callback_on_writable(s->wsi);
@@ -523,6 +697,8 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 		int one = 1, fd = lws_get_socket_fd(wsi);
 		if (fd >= 0)
 			setsockopt(fd, SOL_SOCKET, SO_TIMESTAMPNS, &one, sizeof one);
+		if (fd >= 0 && opt.sndbuf > 0)
+			setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &opt.sndbuf, sizeof opt.sndbuf);
 		s->established = true;
 		s->connecting = false;
 		g.established++;
@@ -588,25 +764,37 @@ static void connect_session(struct sess *s)
 
 static void finish(void);
 
-/* Every millisecond: connect whoever is due, wake whoever has data due. */
+/* Every millisecond: connect whoever is due, send (or wake) whoever has data
+ * due.  A session with nothing due is skipped until next_due(). */
 static void pump(lws_sorted_usec_list_t *sul)
 {
 	int64_t now = now_ns();
 	for (int i = 0; i < opt.n; i++) {
 		struct sess *s = &g.s[i];
-		if (!s->connecting && !s->established && !s->failed && now >= s->connect_at)
-			connect_session(s);
-		else if (!s->write_req && wants_tx(s, now)) {
-			/* straight from here while the socket takes it (as the
-			 * daemon writes its frames); else on POLLOUT */
-			if (opt.direct && !lws_partial_buffered(s->wsi)) {
-				if (on_writable(s) < 0) /* counted when closed */
-					lws_set_timeout(s->wsi, PENDING_TIMEOUT_USER_OK,
-							LWS_TO_KILL_ASYNC);
-			} else {
-				s->write_req = true;
-				lws_callback_on_writable(s->wsi);
-			}
+		if (now < s->next_check)
+			continue;
+		if (!s->connecting && !s->established && !s->failed) {
+			if (now >= s->connect_at)
+				connect_session(s);
+			else
+				s->next_check = s->connect_at;
+			continue;
+		}
+		if (s->write_req || !s->established || s->closed)
+			continue;
+		if (!wants_tx(s, now)) {
+			s->next_check = next_due(s);
+			continue;
+		}
+		/* straight from here while the socket takes it (as the daemon
+		 * writes its frames); else on POLLOUT */
+		if (opt.send != SEND_WRITABLE && !lws_partial_buffered(s->wsi)) {
+			int r = opt.send == SEND_DIRECT ? tx_burst(s, now) : on_writable(s);
+			if (r < 0) /* counted when closed */
+				lws_set_timeout(s->wsi, PENDING_TIMEOUT_USER_OK, LWS_TO_KILL_ASYNC);
+		} else {
+			s->write_req = true;
+			lws_callback_on_writable(s->wsi);
 		}
 	}
 	if (now >= g.t_end + NS / 2) {
@@ -1066,9 +1254,15 @@ static const char usage[] =
 	"                       allocations in the window (on the daemon's stderr)\n"
 	"  --evlib ev|poll      event loop: libev with epoll (default), or lws's\n"
 	"                       poll(), which costs O(N) per wakeup\n"
-	"  --send writable|direct  audio and phonemes written from lws's writable\n"
-	"                       callback (default: an epoll_ctl pair each), or from\n"
-	"                       the 1 ms pump while the socket takes them\n"
+	"  --send direct|writable|direct-lws  how start, audio and phonemes are\n"
+	"                       written: direct (default): framed here and sent with\n"
+	"                       one send() from the 1 ms pump while the socket takes\n"
+	"                       them (else on POLLOUT); writable: lws_write() from\n"
+	"                       lws's writable callback (an epoll_ctl pair and a\n"
+	"                       /dev/urandom read each); direct-lws: lws_write()\n"
+	"                       from the pump\n"
+	"  --sndbuf BYTES       SO_SNDBUF of each connection (default: the kernel's);\n"
+	"                       small values exercise short writes and full sockets\n"
 	"  --label TEXT         label of the RESULT line\n"
 	"  --dump FILE          every frame of the window: session seq arrival_ns\n"
 	"                       first_audio_ns (ns from the start of the run)\n"
@@ -1092,6 +1286,7 @@ static int parse_args(int argc, char **argv)
 		{"trace", required_argument, NULL, 'T'},
 		{"evlib", required_argument, NULL, 'e'},
 		{"send", required_argument, NULL, 'S'},
+		{"sndbuf", required_argument, NULL, 'B'},
 		{"label", required_argument, NULL, 'L'},
 		{"dump", required_argument, NULL, 'D'},
 		{"help", no_argument, NULL, 'h'},
@@ -1157,7 +1352,17 @@ static int parse_args(int argc, char **argv)
 			opt.evlib_ev = !strcmp(optarg, "ev");
 			break;
 		case 'S':
-			opt.direct = strcmp(optarg, "writable") != 0;
+			if (!strcmp(optarg, "direct"))
+				opt.send = SEND_DIRECT;
+			else if (!strcmp(optarg, "writable"))
+				opt.send = SEND_WRITABLE;
+			else if (!strcmp(optarg, "direct-lws"))
+				opt.send = SEND_DIRECT_LWS;
+			else
+				return -1;
+			break;
+		case 'B':
+			opt.sndbuf = atoi(optarg);
 			break;
 		case 'L':
 			opt.label = optarg;
@@ -1211,6 +1416,7 @@ int main(int argc, char **argv)
 	if (opt.mode == UPFRONT && opt.stagger + opt.warmup + 0.7 + opt.duration > opt.utterance)
 		fprintf(stderr, "loadgen: note: the window extends past the end of the audio "
 				"(%.1f s utterance)\n", opt.utterance);
+	mask_rng_seed();
 	make_audio();
 	make_phonemes(opt.mode == UPFRONT ? opt.utterance : total_s + 2.0);
 	/* a whole second of audio, or the largest phoneme message */
@@ -1273,6 +1479,10 @@ static void finish(void)
 	if (g.dump)
 		fclose(g.dump);
 	int rc = report();
+	if (opt.send == SEND_DIRECT)
+		fprintf(stderr, "loadgen: direct: %llu frames sent, %llu short writes finished by lws, "
+				"%llu times the socket was full\n", (unsigned long long)g.raw_sent,
+			(unsigned long long)g.raw_short, (unsigned long long)g.raw_full);
 	fflush(stdout);
 	fflush(stderr);
 	_exit(rc);

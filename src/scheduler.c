@@ -58,6 +58,8 @@ struct vm_scheduler {
 	struct vm_refstats ref;
 	size_t ref_next; /* next analysis frame for the reference */
 	struct vm_ref_range f0_ref, db_ref; /* this frame's reference */
+	uint64_t ref_version;               /* ref.version they were taken at */
+	bool ref_taken;                     /* (auto profile) */
 
 	double last_t;
 	bool started;
@@ -355,6 +357,12 @@ static void current_reference(struct vm_scheduler *s)
 		s->db_ref = m->profiles[s->profile].intensity_db;
 		return;
 	}
+	/* Called for every phoneme half not yet final and every frame: the
+	 * percentiles are taken again only when a frame has come in since. */
+	if (s->ref_taken && s->ref_version == s->ref.version)
+		return;
+	s->ref_taken = true;
+	s->ref_version = s->ref.version;
 	size_t min_voiced = (size_t)ceil(m->auto_min_voiced_s / s->dt);
 	vm_refstats_range(&s->ref, m->auto_lo_pct, m->auto_hi_pct, min_voiced,
 			  &m->profiles[m->auto_seed], &s->f0_ref, &s->db_ref);

@@ -104,6 +104,7 @@ void vm_refstats_clear(struct vm_refstats *r)
 {
 	r->head = r->count = r->n_voiced = 0;
 	r->f0_sum = r->db_sum = 0.0;
+	r->version++;
 	memset(r->f0_hist, 0, sizeof r->f0_hist);
 	memset(r->db_hist, 0, sizeof r->db_hist);
 	memset(r->f0_block, 0, sizeof r->f0_block);
@@ -112,6 +113,7 @@ void vm_refstats_clear(struct vm_refstats *r)
 
 void vm_refstats_add(struct vm_refstats *r, const struct vm_track_frame *f)
 {
+	r->version++;
 	if (r->count == r->cap) {
 		float of = r->f0_hz[r->head], od = r->db[r->head];
 		if (of > 0.0f) {

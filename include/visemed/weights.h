@@ -8,6 +8,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "visemed/analyser.h"
 #include "visemed/model.h"
@@ -52,6 +53,7 @@ struct vm_refstats {
 	unsigned f0_block[VM_REFSTATS_F0_BINS / 16];
 	unsigned db_block[VM_REFSTATS_DB_BINS / 16];
 	double f0_sum, db_sum;
+	uint64_t version; /* counts the changes (add, clear): equal, same range */
 };
 
 /* window_frames: frames in the window (e.g. 10 s at 10 ms = 1000).  Returns

@@ -94,6 +94,9 @@
 #include <unistd.h>
 
 #include <libwebsockets.h>
+#ifdef VM_HAVE_LIBEV
+#include <ev.h>
+#endif
 
 #define NS 1000000000LL
 #define RATE 16000
@@ -146,6 +149,7 @@ static struct {
 	bool evlib_ev;
 	enum send_mode send;
 	int sndbuf; /* SO_SNDBUF of each connection; 0: the kernel's */
+	double collect_ms; /* libev: gather socket events this long per wake-up */
 	const char *label;
 	const char *dump;
 	bool verbose;
@@ -1263,6 +1267,13 @@ static const char usage[] =
 	"                       from the pump\n"
 	"  --sndbuf BYTES       SO_SNDBUF of each connection (default: the kernel's);\n"
 	"                       small values exercise short writes and full sockets\n"
+	"  --collect-ms MS      with libev: after each wake-up, wait MS ms and take\n"
+	"                       every socket event that came meanwhile at once\n"
+	"                       (ev_set_io_collect_interval), as a client that reads\n"
+	"                       its sockets once per loop turn does; the daemon's\n"
+	"                       sends then rarely have to wake this process (on\n"
+	"                       loopback that wake-up is paid by the sender).\n"
+	"                       Default 0: woken by every frame\n"
 	"  --label TEXT         label of the RESULT line\n"
 	"  --dump FILE          every frame of the window: session seq arrival_ns\n"
 	"                       first_audio_ns (ns from the start of the run)\n"
@@ -1287,6 +1298,7 @@ static int parse_args(int argc, char **argv)
 		{"evlib", required_argument, NULL, 'e'},
 		{"send", required_argument, NULL, 'S'},
 		{"sndbuf", required_argument, NULL, 'B'},
+		{"collect-ms", required_argument, NULL, 'C'},
 		{"label", required_argument, NULL, 'L'},
 		{"dump", required_argument, NULL, 'D'},
 		{"help", no_argument, NULL, 'h'},
@@ -1364,6 +1376,9 @@ static int parse_args(int argc, char **argv)
 		case 'B':
 			opt.sndbuf = atoi(optarg);
 			break;
+		case 'C':
+			opt.collect_ms = atof(optarg);
+			break;
 		case 'L':
 			opt.label = optarg;
 			break;
@@ -1437,6 +1452,26 @@ int main(int argc, char **argv)
 	info.uid = -1;
 	info.timeout_secs = 20;
 	info.options = opt.evlib_ev ? LWS_SERVER_OPTION_LIBEV : 0;
+#ifdef VM_HAVE_LIBEV
+	/* libev's loop is ours when events are to be collected */
+	struct ev_loop *loop = NULL;
+	void *foreign[1];
+	if (opt.evlib_ev && opt.collect_ms > 0) {
+		loop = ev_loop_new(EVFLAG_AUTO | EVFLAG_NOSIGMASK);
+		if (!loop) {
+			fprintf(stderr, "loadgen: ev_loop_new failed\n");
+			return 1;
+		}
+		ev_set_io_collect_interval(loop, opt.collect_ms / 1e3);
+		foreign[0] = loop;
+		info.foreign_loops = foreign;
+	}
+#else
+	if (opt.collect_ms > 0) {
+		fprintf(stderr, "loadgen: --collect-ms needs a build with libev\n");
+		return 2;
+	}
+#endif
 	g.ctx = lws_create_context(&info);
 	if (!g.ctx) {
 		fprintf(stderr, "loadgen: lws_create_context failed\n");
@@ -1465,6 +1500,10 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	lws_sul_schedule(g.ctx, 0, &g.pump_sul, pump, 1000);
+#ifdef VM_HAVE_LIBEV
+	if (loop)
+		ev_run(loop, 0); /* finish() (from the pump) exits */
+#endif
 	while (!atomic_load(&g.stop))
 		if (lws_service(g.ctx, 0) < 0)
 			break;

@@ -39,8 +39,15 @@ executable('bench-render', files('bench_render.c'),
 # daemon CPU / memory / metrics; bench/run_load.sh drives it.
 # libmalloc_count.so: an LD_PRELOAD allocation counter for the daemon.
 if lws_dep.found()
+  loadgen_deps = [lws_dep, threads_dep, m_dep]
+  loadgen_args = []
+  if libev_dep.found()
+    loadgen_deps += libev_dep
+    loadgen_args += '-DVM_HAVE_LIBEV=1'
+  endif
   executable('loadgen', files('loadgen.c'),
-    dependencies: [lws_dep, threads_dep, m_dep],
+    dependencies: loadgen_deps,
+    c_args: loadgen_args,
     install: false,
     build_by_default: true)
 endif

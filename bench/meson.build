@@ -24,6 +24,12 @@ executable('bench-sessions', files('bench_sessions.c'),
   install: false,
   build_by_default: true)
 
+# bench-wakeup: how late an idle process wakes for a 240 Hz timerfd on this
+# machine (the floor under the daemon's jitter with few sessions).
+executable('bench-wakeup', files('bench_wakeup.c'),
+  install: false,
+  build_by_default: true)
+
 # bench-render: the offline pipeline of `visemed render` per 60 s clip (in
 # process and as the program), and vm_scheduler_frame / frame encoding per
 # frame with 10 visemes active.

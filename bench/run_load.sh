@@ -14,7 +14,11 @@
 #   --build DIR       meson build directory (default: build)
 #   --visemed BIN     the daemon to measure (default: DIR/src/visemed)
 #   --out DIR         where to keep the outputs (default: a new /tmp/visemed-load.*)
-#   --daemon-cpu C    core of the daemon (default 0)
+#   --daemon-cpu C    core of the daemon (default 0; on the benchmark VM core 0
+#                     also takes every device interrupt and the kdamond kernel
+#                     thread, which delay an idle daemon's wake-ups: with one
+#                     session try --daemon-cpu 1 --loadgen-cpu 0, see
+#                     docs/BENCHMARKS.md "With one session")
 #   --loadgen-cpu C   core of the load generator (default 1)
 #   --malloc          preload DIR/bench/libmalloc_count.so into the daemon and
 #                     count its allocations in the window

@@ -16,7 +16,7 @@ struct vm_sendq {
 	unsigned queued; /* prepared, not yet submitted */
 	vm_sendq_done_fn done;
 	void *arg;
-	struct vm_sendq_stats stats;
+	unsigned long long syscalls;
 };
 
 struct vm_sendq *vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, char *why,
@@ -105,16 +105,16 @@ static void give_back(struct vm_sendq *q)
 	}
 }
 
-unsigned vm_sendq_flush(struct vm_sendq *q)
+void vm_sendq_flush(struct vm_sendq *q)
 {
 	unsigned want = q->queued;
 	if (!want)
-		return 0;
+		return;
 	q->queued = 0;
 	/* One call submits them all; the sends being non-blocking, their
 	 * completions are posted before it returns.  Waiting is only for a
 	 * kernel that hands some to a worker all the same. */
-	q->stats.syscalls++;
+	q->syscalls++;
 	int rc = io_uring_submit(&q->ring);
 	unsigned submitted = rc > 0 ? (unsigned)rc : 0;
 	if (submitted < want)
@@ -122,25 +122,23 @@ unsigned vm_sendq_flush(struct vm_sendq *q)
 	unsigned got = reap(q);
 	while (got < submitted) {
 		struct io_uring_cqe *cqe;
-		q->stats.syscalls++;
+		q->syscalls++;
 		int w = io_uring_wait_cqe(&q->ring, &cqe);
 		if (w < 0 && w != -EINTR)
 			break;
 		got += reap(q);
 	}
-	q->stats.sends += got;
-	return got;
 }
 
-struct vm_sendq_stats vm_sendq_stats(const struct vm_sendq *q)
+unsigned long long vm_sendq_syscalls(const struct vm_sendq *q)
 {
-	return q->stats;
+	return q->syscalls;
 }
 
 #else /* built without liburing: the caller writes each frame itself */
 
 struct vm_sendq {
-	struct vm_sendq_stats stats;
+	unsigned long long syscalls;
 };
 
 struct vm_sendq *vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, char *why,
@@ -161,15 +159,14 @@ void vm_sendq_add(struct vm_sendq *q, int fd, const void *buf, size_t len, void 
 	(void)q, (void)fd, (void)buf, (void)len, (void)tag;
 }
 
-unsigned vm_sendq_flush(struct vm_sendq *q)
+void vm_sendq_flush(struct vm_sendq *q)
 {
 	(void)q;
-	return 0;
 }
 
-struct vm_sendq_stats vm_sendq_stats(const struct vm_sendq *q)
+unsigned long long vm_sendq_syscalls(const struct vm_sendq *q)
 {
-	return q->stats;
+	return q->syscalls;
 }
 
 #endif

@@ -36,14 +36,10 @@ void vm_sendq_free(struct vm_sendq *q);
 void vm_sendq_add(struct vm_sendq *q, int fd, const void *buf, size_t len, void *tag);
 
 /* Submits every queued send and reports each result to done() (in no
- * particular order).  Returns how many sends were reported. */
-unsigned vm_sendq_flush(struct vm_sendq *q);
+ * particular order). */
+void vm_sendq_flush(struct vm_sendq *q);
 
-/* Counters since vm_sendq_new(), for /metrics. */
-struct vm_sendq_stats {
-	unsigned long long sends;    /* sends reported */
-	unsigned long long syscalls; /* io_uring_enter() calls they took */
-};
-struct vm_sendq_stats vm_sendq_stats(const struct vm_sendq *q);
+/* The io_uring_enter() calls the sends have taken so far, for /metrics. */
+unsigned long long vm_sendq_syscalls(const struct vm_sendq *q);
 
 #endif

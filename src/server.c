@@ -180,6 +180,25 @@ static bool conn_write_now(struct conn *c, const char *msg, size_t len)
 	return true;
 }
 
+/* Something waits for this connection: note since when, ask for POLLOUT. */
+static void conn_wait(struct conn *c)
+{
+	if (!c->waiting_since_ns)
+		c->waiting_since_ns = now_ns();
+	lws_callback_on_writable(c->wsi);
+}
+
+/* The frame at c->frame + LWS_PRE (frame_len bytes) waits in the slot,
+ * replacing one that waited there (latest frame wins). */
+static void slot_frame(struct conn *c)
+{
+	if (c->frame_pending)
+		vm_metrics.frames_dropped++;
+	c->frame_pending = true;
+	c->frame_order = ++c->queued;
+	conn_wait(c);
+}
+
 /* The result of a batched frame (vm_sendq_done_fn). */
 static void frame_sent(void *tag, int result, void *arg)
 {
@@ -191,12 +210,7 @@ static void frame_sent(void *tag, int result, void *arg)
 	if (result == (int)total)
 		return;
 	if (result == -EAGAIN || result == -EWOULDBLOCK) {
-		/* the socket took nothing: the frame waits in the slot */
-		c->frame_pending = true;
-		c->frame_order = ++c->queued;
-		if (!c->waiting_since_ns)
-			c->waiting_since_ns = now_ns();
-		lws_callback_on_writable(c->wsi);
+		slot_frame(c); /* the socket took nothing */
 		return;
 	}
 	if (result > 0) {
@@ -222,26 +236,23 @@ static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind ki
 	if (kind != VM_SEND_CONTROL) {
 		if (len > c->frame_cap)
 			return;
-		if (c->frame_pending)
-			vm_metrics.frames_dropped++; /* latest frame wins */
+		if (c->in_flight) /* the slot's buffer is being sent: finish that */
+			vm_sendq_flush(srv.sendq);
 		memcpy(c->frame + LWS_PRE, msg, len);
 		c->frame_len = len;
-		c->frame_pending = true;
-		c->frame_order = ++c->queued;
-	} else {
-		if (c->ctrl_n == CTRL_SLOTS || len > CTRL_MAX) {
-			vm_metrics.log_suppressed++;
-			return;
-		}
-		int at = (c->ctrl_head + c->ctrl_n) % CTRL_SLOTS;
-		memcpy(c->ctrl[at] + LWS_PRE, msg, len);
-		c->ctrl_len[at] = len;
-		c->ctrl_order[at] = ++c->queued;
-		c->ctrl_n++;
+		slot_frame(c);
+		return;
 	}
-	if (!c->waiting_since_ns)
-		c->waiting_since_ns = now_ns();
-	lws_callback_on_writable(c->wsi);
+	if (c->ctrl_n == CTRL_SLOTS || len > CTRL_MAX) {
+		vm_metrics.log_suppressed++;
+		return;
+	}
+	int at = (c->ctrl_head + c->ctrl_n) % CTRL_SLOTS;
+	memcpy(c->ctrl[at] + LWS_PRE, msg, len);
+	c->ctrl_len[at] = len;
+	c->ctrl_order[at] = ++c->queued;
+	c->ctrl_n++;
+	conn_wait(c);
 }
 
 static void conn_close(void *p)
@@ -633,7 +644,7 @@ static void make_frames(int64_t tick_ns, int64_t t0)
 	if (srv.batching) {
 		vm_sendq_flush(srv.sendq);
 		srv.batching = false;
-		vm_metrics.batch_syscalls = vm_sendq_stats(srv.sendq).syscalls;
+		vm_metrics.batch_syscalls = vm_sendq_syscalls(srv.sendq);
 	}
 	if (!in_budget)
 		vm_metrics.ticks_over_budget++;

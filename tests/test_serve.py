@@ -107,6 +107,7 @@ TEXTS = {
             "nets, and talked with the seagulls about the weather, the tides and the "
             "price of bread.",
 }
+TEXTS["longer"] = TEXTS["long"] + " " + TEXTS["long"]  # 16.6 s: time for a socket to fill
 
 
 def speech(name):
@@ -1551,25 +1552,36 @@ def test_slow_reader_gets_a_whole_stream():
     valid WebSocket stream of whole messages in order.  On the io_uring
     batch and on one send() per frame."""
     cfg = {"limits": {"client_max_lag_s": 5}}
-    sp = speech("long")
+    sp = speech("longer")
 
     async def main(d, how, batching):
         d.drops_expected = True
         p = await Client.open(d.url("slow"), "producer")
         s = raw_ws_connect(d.port, "/v1/sessions/slow", rcvbuf=2048)
         m0 = d.metrics()
-        prod = asyncio.ensure_future(utterance(p, sp, "realtime", stream=True))
+        stop = asyncio.Event()
+        prod = asyncio.ensure_future(utterance(p, sp, "realtime", stream=True, stop=stop))
         raw = b""
         s.setblocking(False)
         t0 = time.monotonic()
-        # 4 s taking 600 bytes every 0.2 s (the frames come at ~20 kB/s) ...
-        while time.monotonic() - t0 < 4.0:
+        # taking 600 bytes every 0.2 s (the frames come at ~20 kB/s) until
+        # the daemon has dropped frames for a second: its socket buffer, as
+        # the kernel sizes it, fills after 3.5 to more than 7 s ...
+        first_drop = None
+        while time.monotonic() - t0 < 15.0:
             await asyncio.sleep(0.2)
             try:
                 raw += s.recv(600)
             except BlockingIOError:
                 pass
+            if first_drop is None:
+                m_slow = d.metrics()
+                if m_slow["visemed_frames_dropped_total"] > m0["visemed_frames_dropped_total"]:
+                    first_drop = time.monotonic()
+            elif time.monotonic() - first_drop >= 1.0:
+                break
         m_slow = d.metrics()
+        stop.set()  # the utterance ends here
         # ... then everything, until "ended"
         while b'"type":"ended"' not in raw and time.monotonic() - t0 < 60:
             await asyncio.sleep(0.01)

@@ -23,7 +23,7 @@ libev_dep = cc.find_library('ev', has_headers: ['ev.h'], required: get_option('l
 uring_dep = dependency('liburing', required: get_option('io_uring'))
 python = find_program('/usr/bin/python3', 'python3')
 
-inc = include_directories('include', 'src')
+# each layer sets its own include path (src/meson.build)
 
 subdir('src')
 subdir('systemd')

@@ -10,7 +10,7 @@
  *     the audio up to t + lookahead in pieces of at most 1024 samples,
  *     vm_analyser_finish() at the end of the audio, hand over every phoneme
  *     starting by t + lookahead (vm_phone_decode + vm_scheduler_add),
- *     vm_scheduler_frame(), vm_output_frame_csv() into a line buffer; free
+ *     vm_scheduler_frame(), vm_encode_frame_csv() into a line buffer; free
  *     everything.  The audio is in memory and the phonemes are parsed in
  *     advance (file reading and parsing are left to the binary's figure).
  *     Each render is timed in CPU time (CLOCK_PROCESS_CPUTIME_ID, one
@@ -25,7 +25,7 @@
  *     longest (searched in 0.01 ms steps) at which at least 10 visemes have a
  *     nonzero weight at every evaluated frame; the
  *     audio fully analysed beforehand; phonemes queued 1 s ahead in untimed
- *     batches.  Also vm_output_frame_json() and vm_output_frame_csv() per
+ *     batches.  Also vm_encode_frame_json() and vm_encode_frame_csv() per
  *     frame, on the frames just computed.
  */
 #include <errno.h>
@@ -48,7 +48,7 @@
 
 #include "visemed/analyser.h"
 #include "visemed/model.h"
-#include "visemed/output.h"
+#include "visemed/encode.h"
 #include "visemed/phoneme.h"
 #include "visemed/scheduler.h"
 
@@ -262,7 +262,7 @@ enum mode { M_ANALYSER, M_SCHEDULER, M_CSV, M_JSON, M_COUNT };
 static const char *mode_name[M_COUNT] = {
 	"analyser only (audio pushes)",
 	"+ phonemes + vm_scheduler_frame",
-	"+ vm_output_frame_csv (= render)",
+	"+ vm_encode_frame_csv (= render)",
 	"  the same with JSON (--format json)",
 };
 
@@ -322,7 +322,7 @@ static int render_once(const struct clip *c, const struct vm_model *m, enum mode
 		return -1;
 	}
 	float *weights = calloc((size_t)m->n_visemes, sizeof *weights);
-	size_t line_cap = vm_output_frame_max(m->n_visemes);
+	size_t line_cap = vm_encode_frame_max(m->n_visemes);
 	char *line = malloc(line_cap);
 	if (!weights || !line)
 		return -1;
@@ -374,7 +374,7 @@ static int render_once(const struct clip *c, const struct vm_model *m, enum mode
 			prev_end = it.end;
 			enum vm_phone_class nearest = VM_PC_SILENCE;
 			vm_phone p = vm_phone_decode(c->alphabet, it.sym, &nearest);
-			if (vm_scheduler_add(s, p, nearest, it.start, it.end, NULL) != VM_EVENT_OK)
+			if (vm_scheduler_add(s, p, nearest, it.start, it.end, NULL) != 0)
 				refused++;
 		}
 		struct vm_frame_out f = {.weights = weights};
@@ -382,9 +382,9 @@ static int render_once(const struct clip *c, const struct vm_model *m, enum mode
 		frames++;
 		int len = 0;
 		if (mode == M_CSV)
-			len = vm_output_frame_csv(line, line_cap, &f, m->n_visemes);
+			len = vm_encode_frame_csv(line, line_cap, &f, m->n_visemes);
 		else if (mode == M_JSON)
-			len = vm_output_frame_json(line, line_cap, k, &f, m->n_visemes, true);
+			len = vm_encode_frame_json(line, line_cap, k, &f, m->n_visemes, true);
 		if (len < 0)
 			return -1;
 		collect_put(out, line, (size_t)len);
@@ -605,7 +605,7 @@ static void measure_sched(struct sched_run *r, double min_cpu, int trials, doubl
 static void measure_format(struct sched_run *r, bool json, double min_cpu, int trials,
 			   double *med, double *spread, double *least, double *bytes)
 {
-	size_t cap = vm_output_frame_max(r->m->n_visemes);
+	size_t cap = vm_encode_frame_max(r->m->n_visemes);
 	char *line = xmalloc(cap);
 	double v[MAX_TRIALS];
 	size_t total = 0;
@@ -615,9 +615,9 @@ static void measure_format(struct sched_run *r, bool json, double min_cpu, int t
 		total = 0;
 		do {
 			for (size_t k = 0; k < r->frames; k++) {
-				int n = json ? vm_output_frame_json(line, cap, k, &r->fo[k],
+				int n = json ? vm_encode_frame_json(line, cap, k, &r->fo[k],
 								    r->m->n_visemes, true)
-					     : vm_output_frame_csv(line, cap, &r->fo[k],
+					     : vm_encode_frame_csv(line, cap, &r->fo[k],
 								   r->m->n_visemes);
 				total += (size_t)n;
 			}
@@ -755,7 +755,8 @@ int main(int argc, char **argv)
 		return 2;
 	}
 	char why[300];
-	struct vm_model *m = vm_model_default(why, sizeof why);
+	struct vm_model *m = NULL;
+	vm_model_default(&m, why, sizeof why);
 	if (!m) {
 		fprintf(stderr, BENCH_NAME ": default model: %s\n", why);
 		return 1;
@@ -874,8 +875,9 @@ int main(int argc, char **argv)
 		reps = 0;
 		t0 = cpu_now();
 		do {
-			struct vm_model *mm = vm_model_default(why, sizeof why);
-			vm_model_free(mm);
+			struct vm_model *mm = NULL;
+	vm_model_default(&mm, why, sizeof why);
+			vm_model_unref(mm);
 			reps++;
 			t = cpu_now() - t0;
 		} while (t < 0.3);
@@ -1027,7 +1029,7 @@ part_b:
 		double mf, sf, lf, bytes;
 		measure_format(&keep_run, json, min_cpu, trials, &mf, &sf, &lf, &bytes);
 		printf("%-46s %9.0f %6.1f %8.0f %9.1f\n",
-		       json ? "vm_output_frame_json (with f0, intensity)" : "vm_output_frame_csv", mf,
+		       json ? "vm_encode_frame_json (with f0, intensity)" : "vm_encode_frame_csv", mf,
 		       100.0 * sf, lf, bytes);
 	}
 	sched_teardown(&keep_run);
@@ -1042,6 +1044,6 @@ done:
 	free(clip.au.x);
 	free(clip.ph.v);
 	free(s16);
-	vm_model_free(m);
+	vm_model_unref(m);
 	return sink == 12345.678 ? 3 : 0;
 }

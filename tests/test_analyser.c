@@ -258,9 +258,7 @@ static void test_realtime_no_alloc(void **state)
 	for (size_t i = 0; i < 96000; i += 480)
 		vm_analyser_push_f32(a, x + i, 480);
 	struct vm_interval_stats is;
-	struct vm_clip_stats cs;
 	vm_analyser_interval(a, 0.2, 0.8, &is);
-	vm_analyser_stats(a, 1.5, 1.0, 5, 95, &cs);
 	vm_analyser_finish(a);
 	vm_analyser_reset(a);
 	vm_analyser_push_f32(a, x, 4800);
@@ -336,21 +334,6 @@ static void test_interval_and_stats(void **state)
 	assert_float_equal(s.f0_mean_hz, 0.0, 0.0);
 	assert_float_equal(s.intensity_db, -300.0, 0.0);
 
-	struct vm_clip_stats c;
-	vm_analyser_stats(a, 2.2, 2.2, 5, 95, &c);
-	assert_true(c.n_voiced > 180);
-	assert_float_equal(c.f0_min_hz, 150.0, 5.0);
-	assert_float_equal(c.f0_max_hz, 300.0, 5.0);
-	assert_float_equal(c.f0_mean_hz, 225.0, 5.0);
-	assert_float_equal(c.f0_lo_hz, 150.0, 2.0);
-	assert_float_equal(c.f0_hi_hz, 300.0, 3.0);
-	assert_true(c.intensity_hi_db - c.intensity_lo_db > 11.0);
-	/* only the recent second */
-	vm_analyser_stats(a, 2.2, 0.9, 5, 95, &c);
-	assert_float_equal(c.f0_min_hz, 300.0, 6.0);
-	/* nothing voiced */
-	vm_analyser_stats(a, 10.0, 1.0, 5, 95, &c);
-	assert_int_equal(c.n_voiced, 0);
 	vm_analyser_free(a);
 	free(x);
 	free(lo);
@@ -360,17 +343,18 @@ static void test_interval_and_stats(void **state)
 static void test_config_errors(void **state)
 {
 	struct vm_analyser_config c;
-	const char *why = NULL;
+	char why[160] = "";
 	vm_analyser_config_init(&c, 16000);
-	assert_int_equal(vm_analyser_config_check(&c, &why), 0);
-	assert_null(why);
+	assert_int_equal(vm_analyser_config_check(&c, why, sizeof why), 0);
+	assert_string_equal(why, "");
 	c.sample_rate_hz = 96000;
-	assert_int_equal(vm_analyser_config_check(&c, &why), -EINVAL);
-	assert_non_null(why);
+	assert_int_equal(vm_analyser_config_check(&c, why, sizeof why), -EINVAL);
+	assert_non_null(strstr(why, "sample rate"));
 	vm_analyser_config_init(&c, 16000);
 	c.f0_min_hz = 500;
 	c.f0_max_hz = 400;
-	assert_int_equal(vm_analyser_config_check(&c, &why), -EINVAL);
+	assert_int_equal(vm_analyser_config_check(&c, why, sizeof why), -EINVAL);
+	assert_non_null(strstr(why, "pitch floor"));
 	struct vm_analyser *a = NULL;
 	assert_int_equal(vm_analyser_new(&c, &a), -EINVAL);
 	assert_null(a);

@@ -20,7 +20,8 @@
 static struct vm_model *model(void)
 {
 	char why[256] = "";
-	struct vm_model *m = vm_model_default(why, sizeof why);
+	struct vm_model *m = NULL;
+	vm_model_default(&m, why, sizeof why);
 	if (!m)
 		fail_msg("default model: %s", why);
 	return m;
@@ -161,7 +162,7 @@ static void test_envelope(void **state)
 	/* influence by transition class */
 	assert_float_equal(vm_coart_influence(e, VM_KIND_VOWEL, VM_KIND_VOWEL), e->c[1][1], 0);
 	assert_float_equal(vm_coart_influence(e, VM_KIND_PAUSE, VM_KIND_VOWEL), e->c_pause, 0);
-	vm_model_free(m);
+	vm_model_unref(m);
 }
 
 static void test_frame_combination(void **state)
@@ -185,7 +186,7 @@ static void test_frame_combination(void **state)
 	assert_float_equal(w[ahh], 0.09, 1e-6);
 	for (int v = 0; v < m->n_visemes; v++)
 		assert_true(w[v] >= 0.0f && w[v] <= 1.0f);
-	vm_model_free(m);
+	vm_model_unref(m);
 }
 
 /* ---- the model file ---- */
@@ -222,20 +223,21 @@ static void test_default_model(void **state)
 	assert_float_equal(m->profiles[idx].f0_hz.min, 165, 0);
 	assert_int_equal(vm_model_profile(m, "auto", &idx), 0);
 	assert_int_equal(idx, -1);
-	assert_int_equal(vm_model_profile(m, "robot", &idx), -EINVAL);
+	assert_int_equal(vm_model_profile(m, "robot", &idx), -ENOENT);
 	/* emotions inherit from neutral and differ where they say so */
 	const struct vm_emotion *n = &m->emotions[vm_model_emotion(m, "neutral")];
 	const struct vm_emotion *h = &m->emotions[vm_model_emotion(m, "happy")];
 	assert_float_equal(h->ramp_s, n->ramp_s, 0);
 	assert_true(h->onset_s != n->onset_s);
 	assert_true(n->deletable[ph("h")] && n->deletable[ph("t")] && !n->deletable[ph("p")]);
-	vm_model_free(m);
+	vm_model_unref(m);
 }
 
 static void expect_model_error(const char *json, const char *words)
 {
 	char why[256] = "";
-	struct vm_model *m = vm_model_parse(json, strlen(json), why, sizeof why);
+	struct vm_model *m = NULL;
+	vm_model_parse(json, strlen(json), &m, why, sizeof why);
 	if (m)
 		fail_msg("accepted: %s", json);
 	if (!strstr(why, words))
@@ -268,11 +270,12 @@ static void test_model_errors(void **state)
 			 "[100, 150, 200], \"intensity_db\": [50, 60, 70]}},"
 			 "\"emotions\": {\"neutral\": {\"onset_ms\": 100}}}";
 	char why[256] = "";
-	struct vm_model *m = vm_model_parse(ok, strlen(ok), why, sizeof why);
+	struct vm_model *m = NULL;
+	vm_model_parse(ok, strlen(ok), &m, why, sizeof why);
 	if (!m)
 		fail_msg("minimal model: %s", why);
 	assert_float_equal(m->emotions[0].onset_s, 0.1, 1e-12);
-	vm_model_free(m);
+	vm_model_unref(m);
 	expect_model_error("{\"visemes\": [{\"name\": \"sil\", \"rest\": true},"
 			   "{\"name\": \"A\", \"weight\": [0.1, 0.5, 1]}],"
 			   "\"phonemes\": {}, \"profiles\": {\"me\": {\"f0_hz\": [100, 150, 200],"
@@ -318,7 +321,7 @@ static void rig_free(struct rig *r)
 {
 	vm_scheduler_free(r->s);
 	vm_analyser_free(r->a);
-	vm_model_free(r->m);
+	vm_model_unref(r->m);
 	free(r->audio);
 }
 
@@ -341,7 +344,7 @@ static void rig_audio(struct rig *r, double until)
 static void add(struct rig *r, const char *sampa, double s, double e)
 {
 	assert_int_equal(vm_scheduler_add(r->s, ph(sampa), VM_PC_SILENCE, s, e, NULL),
-			 VM_EVENT_OK);
+			 0);
 }
 
 /* Renders frames at 60 Hz into out[k * n_visemes + v]; audio fed with the
@@ -544,7 +547,7 @@ static void render_emotion(const char *emotion, float *w, size_t *n)
 {
 	struct vm_model *m = model();
 	int e = vm_model_emotion(m, emotion);
-	vm_model_free(m);
+	vm_model_unref(m);
 	struct rig r = rig_new(0.8, 130, 0.3, e, 0, -1);
 	hello(&r);
 	*n = rig_run(&r, w, MAXF);
@@ -572,7 +575,7 @@ static void test_emotions_differ(void **state)
 		pa = fmaxf(pa, angry[k * m->n_visemes + ahh]);
 	}
 	assert_true(pa > ps + 0.1);
-	vm_model_free(m);
+	vm_model_unref(m);
 	free(sad);
 	free(angry);
 }
@@ -638,7 +641,7 @@ static void test_incremental_equals_batch(void **state)
 			bool late = true;
 			assert_int_equal(vm_scheduler_add(r.s, ph(evs[i].p), VM_PC_SILENCE,
 							  evs[i].s, evs[i].e, &late),
-					 VM_EVENT_OK);
+					 0);
 			assert_false(late);
 			sent[i] = true;
 		}
@@ -679,33 +682,33 @@ static void test_event_errors(void **state)
 {
 	struct rig r = rig_new(1.0, 130, 0.3, -1, -1, -1);
 	vm_phone a = ph("A:");
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, NAN, 1, NULL), VM_EVENT_BAD_TIME);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, -0.1, 0.1, NULL), VM_EVENT_BAD_TIME);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.5, 0.4, NULL), VM_EVENT_BAD_TIME);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.5, 1e6, NULL), VM_EVENT_BAD_TIME);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 1e6, 1e6 + 1, NULL), VM_EVENT_TOO_EARLY);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.2, 0.4, NULL), VM_EVENT_OK);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.3, 0.5, NULL), VM_EVENT_OVERLAP);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.1, 0.25, NULL), VM_EVENT_OVERLAP);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.4, 0.5, NULL), VM_EVENT_OK); /* touching */
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, NAN, 1, NULL), -EINVAL);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, -0.1, 0.1, NULL), -EINVAL);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.5, 0.4, NULL), -EINVAL);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.5, 1e6, NULL), -EINVAL);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 1e6, 1e6 + 1, NULL), -ERANGE);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.2, 0.4, NULL), 0);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.3, 0.5, NULL), -EEXIST);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.1, 0.25, NULL), -EEXIST);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.4, 0.5, NULL), 0); /* touching */
 	float w[VM_MAX_VISEMES];
 	struct vm_frame_out f = {.weights = w};
 	rig_audio(&r, 0.8);
 	assert_int_equal(vm_scheduler_frame(r.s, 0.7, &f), 0);
 	assert_int_equal(vm_scheduler_frame(r.s, 0.6, &f), -EINVAL); /* backwards */
 	bool late = false;
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.75, 0.8, &late), VM_EVENT_OK);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.75, 0.8, &late), 0);
 	assert_true(late);
-	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.01, 0.05, NULL), VM_EVENT_TOO_LATE);
+	assert_int_equal(vm_scheduler_add(r.s, a, 0, 0.01, 0.05, NULL), -ETIME);
 	/* an unknown symbol: counted, and the nearest class decides */
 	assert_int_equal(vm_scheduler_add(r.s, VM_PHONE_UNKNOWN, VM_PC_VOWEL, 0.9, 0.95, NULL),
-			 VM_EVENT_OK);
+			 0);
 	struct vm_scheduler_stats st;
 	vm_scheduler_stats(r.s, &st);
 	assert_int_equal(st.unknown, 1);
 	assert_int_equal(st.late, 1);
-	assert_int_equal(st.rejected[VM_EVENT_OVERLAP], 2);
-	assert_int_equal(st.rejected[VM_EVENT_BAD_TIME], 4);
+	assert_int_equal(st.rejected.overlap, 2);
+	assert_int_equal(st.rejected.bad_time, 4);
 	rig_free(&r);
 }
 
@@ -733,7 +736,7 @@ static void test_bounded_memory_and_no_alloc(void **state)
 		while (next_ev <= t + 0.12 + 0.5) {
 			assert_int_equal(vm_scheduler_add(s, ph(phones[i++ % 6]), 0, next_ev,
 							  next_ev + 0.09, NULL),
-					 VM_EVENT_OK);
+					 0);
 			next_ev += 0.09;
 		}
 		if (k % 6 == 0) /* 100 ms of audio every 6 frames */
@@ -752,7 +755,7 @@ static void test_bounded_memory_and_no_alloc(void **state)
 	free(tone);
 	vm_scheduler_free(s);
 	vm_analyser_free(a);
-	vm_model_free(m);
+	vm_model_unref(m);
 }
 
 /* Higher pitch and intensity under a fixed profile: stronger vowels. */
@@ -765,7 +768,7 @@ static void test_arousal(void **state)
 		struct vm_model *m = model();
 		int male;
 		vm_model_profile(m, "male", &male);
-		vm_model_free(m);
+		vm_model_unref(m);
 		struct rig r = rig_new(0.8, f0[i], amp[i], -1, male, -1);
 		hello(&r);
 		size_t n = rig_run(&r, w, MAXF);

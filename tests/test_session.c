@@ -16,7 +16,7 @@
 #include "metrics.h"
 #include "session.h"
 #include "signal.h"
-#include "visemed/output.h"
+#include "visemed/encode.h"
 #include "visemed/scheduler.h"
 
 #define NS 1000000000LL
@@ -73,13 +73,13 @@ static struct vm_model *model;
 static int setup(void **state)
 {
 	char why[200];
-	model = vm_model_default(why, sizeof why);
+	vm_model_default(&model, why, sizeof why);
 	return model ? 0 : -1;
 }
 
 static int teardown(void **state)
 {
-	vm_model_free(model);
+	vm_model_unref(model);
 	return 0;
 }
 
@@ -90,8 +90,8 @@ static struct vm_session *session(size_t max_clients)
 		.max_clients = max_clients, .max_events = 256, .idle_timeout_s = 5,
 		.log_lines_per_s = 0,
 	};
-	struct vm_session *s = vm_session_new("test", &c);
-	assert_non_null(s);
+	struct vm_session *s = NULL;
+	assert_int_equal(vm_session_new("test", &c, &s), 0);
 	return s;
 }
 
@@ -279,7 +279,7 @@ static int reference(char ***out)
 		struct vm_frame_out f = {.weights = w};
 		vm_scheduler_frame(s, k / 60.0, &f);
 		char buf[600];
-		vm_output_frame_json(buf, sizeof buf, (uint64_t)k, &f, model->n_visemes, true);
+		vm_encode_frame_json(buf, sizeof buf, (uint64_t)k, &f, model->n_visemes, true);
 		frames[k] = strdup(buf);
 	}
 	vm_scheduler_free(s);

@@ -4,7 +4,7 @@
  * track at a fixed hop (10 ms by default): per frame an F0 estimate with a
  * voicing decision and an intensity in dB.  Every later stage of visemed reads
  * this track: the expressive model takes the mean F0 and intensity of each
- * phoneme and the clip statistics they are compared against.
+ * phoneme, and the reference range it compares them with (weights.h).
  *
  * Pitch: Boersma's autocorrelation method (as in Praat's "To Pitch (ac)"),
  * run on the signal decimated to 8-16 kHz, with a fixed-lag Viterbi path
@@ -58,8 +58,7 @@ struct vm_analyser_config {
 	/* Frames the path finder waits before deciding a frame (live latency:
 	 * path_lag_frames * time_step_s).  Default 5. */
 	int path_lag_frames;
-	/* Finished frames kept for the interval and statistics queries.
-	 * Default 10 s. */
+	/* Finished frames kept for the interval queries.  Default 10 s. */
 	double history_s;
 	/* The "global peak" that Praat takes over the whole file, for the
 	 * silence threshold, is taken over this much recent audio.
@@ -71,7 +70,6 @@ struct vm_analyser_config {
 struct vm_track_frame {
 	double time_s;      /* media time of the window centre */
 	float f0_hz;        /* 0 when unvoiced */
-	float strength;     /* normalised autocorrelation of the chosen path, 0..1 */
 	float intensity_db; /* dB re 2e-5 (see above); -300 for digital silence */
 	bool voiced;
 };
@@ -85,25 +83,14 @@ struct vm_interval_stats {
 	                      * averaging); -300 when n_frames == 0 */
 };
 
-/* Statistics of the recent past, for the expressive model's reference range.
- * All values are over voiced frames only (silence has no meaningful pitch,
- * and its intensity would drag the range down to -300 dB). */
-struct vm_clip_stats {
-	size_t n_voiced;
-	double f0_min_hz, f0_max_hz, f0_mean_hz;
-	double f0_lo_hz, f0_hi_hz; /* the requested low / high percentiles */
-	double intensity_min_db, intensity_max_db, intensity_mean_db;
-	double intensity_lo_db, intensity_hi_db;
-};
-
 struct vm_analyser;
 
 /* Fills *config with the defaults above, for the given rate. */
 void vm_analyser_config_init(struct vm_analyser_config *config, double sample_rate_hz);
 
-/* Checks a configuration.  Returns 0, or -EINVAL and points *why at a static
- * one-line reason. */
-int vm_analyser_config_check(const struct vm_analyser_config *config, const char **why);
+/* Checks a configuration.  Returns 0, or -EINVAL with the reason (why may be
+ * NULL). */
+int vm_analyser_config_check(const struct vm_analyser_config *config, char *why, size_t why_len);
 
 /* Creates an analyser.  Returns 0 and stores it in *out, or a negative errno
  * (-EINVAL for a bad configuration, -ENOMEM) and leaves *out untouched.
@@ -136,13 +123,6 @@ size_t vm_analyser_frames_ready(const struct vm_analyser *a);
  * yet or no longer kept.  [RT] */
 int vm_analyser_frame(const struct vm_analyser *a, size_t index, struct vm_track_frame *out);
 
-/* Samples pushed so far (not counting the silence added by finish). [RT] */
-uint64_t vm_analyser_samples(const struct vm_analyser *a);
-
-/* Media time up to which the track is final: frames with time_s below it are
- * all ready.  [RT] */
-double vm_analyser_final_until_s(const struct vm_analyser *a);
-
 /* How much audio past a frame's centre the analyser needs before that frame
  * is final: half the longest window plus the path-finder lag.  [RT] */
 double vm_analyser_latency_s(const struct vm_analyser *a);
@@ -158,13 +138,6 @@ double vm_analyser_frame_time_s(const struct vm_analyser *a, size_t n);
  * were used).  [RT] */
 void vm_analyser_interval(const struct vm_analyser *a, double t0_s, double t1_s,
 			  struct vm_interval_stats *out);
-
-/* Statistics over the voiced finished frames in [t_end_s - window_s, t_end_s),
- * with the low and high percentiles lo_pct and hi_pct (0..100, e.g. 5 and
- * 95).  window_s is clipped to the history.  [RT] (uses scratch memory sized
- * at creation, so it must not be called from two threads at once). */
-void vm_analyser_stats(struct vm_analyser *a, double t_end_s, double window_s, double lo_pct,
-		       double hi_pct, struct vm_clip_stats *out);
 
 #ifdef __cplusplus
 }

@@ -5,7 +5,9 @@
  * for the expressive weights, paper §2) and one co-articulation parameter set
  * per emotion (paper §2.1).  It is read from JSON (config/model.json is the
  * default, compiled into the program; docs/MODEL.md explains every key) and
- * is immutable once loaded: sessions share one model by pointer.
+ * is immutable once loaded: pipelines share one model through its reference
+ * count (vm_model_ref), so a daemon may load a new one at any time while
+ * utterances finish on the old.
  */
 #ifndef VISEMED_MODEL_H
 #define VISEMED_MODEL_H
@@ -106,13 +108,15 @@ struct vm_model {
 	int default_profile; /* index, or -1 for auto */
 	double lookahead_s;  /* default lookahead of render and serve */
 	double fps;          /* default frame rate */
+
+	int refs; /* vm_model_ref / vm_model_unref only */
 };
 
-/* Index of a viseme / emotion / profile by name, or -1.  Profile "auto" is
- * -1 too: use vm_model_profile() to tell it from an unknown name. */
+/* Index of a viseme / emotion by name, or -ENOENT. */
 int vm_model_viseme(const struct vm_model *m, const char *name);
 int vm_model_emotion(const struct vm_model *m, const char *name);
-/* Returns 0 and the profile index (-1 for "auto"), or -EINVAL. */
+/* Stores the profile index of `name` in *index (-1 for "auto") and returns
+ * 0, or -ENOENT for an unknown name. */
 int vm_model_profile(const struct vm_model *m, const char *name, int *index);
 
 /* The visemes of phone p under the model: writes up to two indices to out
@@ -121,15 +125,21 @@ int vm_model_profile(const struct vm_model *m, const char *name, int *index);
 int vm_model_visemes_of(const struct vm_model *m, vm_phone p, enum vm_phone_class nearest,
 			int out[2]);
 
-/* Parses a model from JSON text (comments allowed).  Returns a new model
- * (free with vm_model_free) or NULL with a one-line reason in why[], naming
- * the offending key. */
-struct vm_model *vm_model_parse(const char *json, size_t len, char *why, size_t why_len);
-/* Reads and parses a file. */
-struct vm_model *vm_model_load(const char *path, char *why, size_t why_len);
+/* Parses a model from JSON text (comments allowed) into a new model with one
+ * reference, stored in *out.  The reason names the offending key. */
+int vm_model_parse(const char *json, size_t len, struct vm_model **out, char *why,
+		   size_t why_len);
+/* Reads and parses a file; the reason names the path. */
+int vm_model_load(const char *path, struct vm_model **out, char *why, size_t why_len);
 /* The built-in default (config/model.json as compiled in). */
-struct vm_model *vm_model_default(char *why, size_t why_len);
-void vm_model_free(struct vm_model *m);
+int vm_model_default(struct vm_model **out, char *why, size_t why_len);
+
+/* Models are reference-counted: whoever keeps a model past the call that
+ * gave it (a pipeline, a session's utterance) takes a reference and drops it
+ * when done; the last unref frees it.  Both are thread-safe; NULL is
+ * allowed.  vm_model_ref returns m. */
+struct vm_model *vm_model_ref(struct vm_model *m);
+void vm_model_unref(struct vm_model *m);
 
 /* The JSON text of the built-in default model. */
 extern const char vm_default_model_json[];

@@ -53,7 +53,7 @@ void vm_scheduler_config_init(struct vm_scheduler_config *c, const struct vm_mod
 struct vm_scheduler;
 
 /* Creates a scheduler reading `analyser` (borrowed, must outlive it).
- * Returns 0 or -EINVAL (bad configuration) / -ENOMEM.  Not [RT]. */
+ * Returns 0, -EINVAL (bad configuration) or -ENOMEM.  Not [RT]. */
 int vm_scheduler_new(const struct vm_scheduler_config *c, struct vm_analyser *analyser,
 		     struct vm_scheduler **out);
 void vm_scheduler_free(struct vm_scheduler *s);
@@ -61,25 +61,22 @@ void vm_scheduler_free(struct vm_scheduler *s);
 /* Back to an empty timeline (after vm_analyser_reset of its analyser). [RT] */
 void vm_scheduler_reset(struct vm_scheduler *s);
 
-/* Why an event was refused.  */
-enum vm_event_error {
-	VM_EVENT_OK = 0,
-	VM_EVENT_BAD_TIME,    /* NaN, infinite, negative, end before start, too long */
-	VM_EVENT_OVERLAP,     /* overlaps an event already queued */
-	VM_EVENT_TOO_LATE,    /* its viseme would already be over */
-	VM_EVENT_TOO_EARLY,   /* starts more than max_ahead_s after the newest frame */
-	VM_EVENT_QUEUE_FULL,
-};
-const char *vm_event_error_text(enum vm_event_error e);
-
 /* Adds a phoneme [start_s, end_s] in media time.  `phone` may be
  * VM_PHONE_UNKNOWN, with `nearest` its likely class (see the model's unknown
  * policy).  An event that starts before the newest frame already evaluated
  * plus the lookahead is accepted but marked late (*late = true, when
- * non-NULL): frames already produced cannot change.  [RT] */
-enum vm_event_error vm_scheduler_add(struct vm_scheduler *s, vm_phone phone,
-				     enum vm_phone_class nearest, double start_s, double end_s,
-				     bool *late);
+ * non-NULL): frames already produced cannot change.  Returns 0, or
+ *   -EINVAL  a bad time: NaN, infinite, negative, end before start, too long
+ *   -EEXIST  it overlaps an event already queued
+ *   -ETIME   too late: its viseme would already be over
+ *   -ERANGE  it starts more than max_ahead_s after the newest frame
+ *   -ENOSPC  the queue is full
+ * [RT] */
+int vm_scheduler_add(struct vm_scheduler *s, vm_phone phone, enum vm_phone_class nearest,
+		     double start_s, double end_s, bool *late);
+
+/* One line on an error of vm_scheduler_add, for people. */
+const char *vm_scheduler_error_text(int err);
 
 /* From media time from_s on, phonemes starting then or later follow
  * `emotion`.  Returns 0, or -EINVAL for a bad index or time.  [RT] */
@@ -103,7 +100,9 @@ int vm_scheduler_frame(struct vm_scheduler *s, double t_s, struct vm_frame_out *
 struct vm_scheduler_stats {
 	size_t queued;       /* events in the queue now */
 	size_t accepted, late, deleted, unknown;
-	size_t rejected[VM_EVENT_QUEUE_FULL + 1];
+	struct {
+		size_t bad_time, overlap, too_late, too_early, queue_full;
+	} rejected;
 };
 void vm_scheduler_stats(const struct vm_scheduler *s, struct vm_scheduler_stats *out);
 

@@ -1,0 +1,191 @@
+/* visemed render: viseme weights for a WAV and its phonemes, offline. */
+#include <errno.h>
+#include <getopt.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli.h"
+#include "render.h"
+
+static const char usage[] =
+	"usage: visemed render [OPTIONS] AUDIO.wav PHONEMES\n"
+	"\n"
+	"Viseme weights for a mono WAV and its phonemes, frame k at time k/fps,\n"
+	"computed exactly as visemed serve would stream them.  PHONEMES is JSON\n"
+	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds) or a Praat\n"
+	"TextGrid (the \"phones\" tier, as the Montreal Forced Aligner writes).\n"
+	"\n"
+	"CSV columns: time_s, f0_hz and intensity_db of the analysis frame at that\n"
+	"time, then one weight (0..1) per viseme, the rest viseme 'sil' included.\n"
+	"\n"
+	"options:\n"
+	"  --alphabet A      sampa (default), xsampa, arpabet, ipa, espeak\n"
+	"  --emotion E       neutral (default), happy, sad, angry, or the model's own\n"
+	"  --voice V         auto (default: learnt from the audio), male, female\n"
+	"  --lookahead MS    how far ahead of a frame it may look (default 120)\n"
+	"  --fps N           frames per second (default 60)\n"
+	"  --format F        csv (default) or json (the protocol's messages, one per line)\n"
+	"  --clip-stats S    running (default, as live) or whole (the paper's\n"
+	"                    whole-file statistics; offline only)\n"
+	"  --model FILE      the model (default: the built-in config/model.json)\n"
+	"  -o, --output FILE write to FILE instead of standard output\n"
+	"  -q, --quiet       no warnings\n"
+	"  -h, --help        this text\n";
+
+int vm_cli_model_options(const char *cmd, const char *model_path, struct vm_model **out)
+{
+	char why[300];
+	int e = model_path ? vm_model_load(model_path, out, why, sizeof why)
+			   : vm_model_default(out, why, sizeof why);
+	if (e < 0)
+		vm_cli_error(cmd, "%s", why);
+	return e;
+}
+
+int vm_cli_common_option(const char *cmd, int c, const char *arg, struct vm_cli_common *o)
+{
+	switch (c) {
+	case OPT_ALPHABET:
+		if (vm_alphabet_from_name(arg, &o->alphabet) < 0) {
+			vm_cli_error(cmd, "--alphabet: '%s' is not sampa, xsampa, arpabet, ipa "
+					  "or espeak", arg);
+			return -1;
+		}
+		o->alphabet_set = true;
+		return 1;
+	case OPT_EMOTION:
+		o->emotion = arg;
+		return 1;
+	case OPT_VOICE:
+		o->voice = arg;
+		return 1;
+	case OPT_LOOKAHEAD:
+		if (vm_cli_double(cmd, "--lookahead", arg, &o->lookahead_ms) < 0)
+			return -1;
+		if (o->lookahead_ms < 0 || o->lookahead_ms > 2000) {
+			vm_cli_error(cmd, "--lookahead must be 0-2000 ms");
+			return -1;
+		}
+		return 1;
+	case OPT_FPS:
+		if (vm_cli_double(cmd, "--fps", arg, &o->fps) < 0)
+			return -1;
+		if (o->fps < 1 || o->fps > 1000) {
+			vm_cli_error(cmd, "--fps must be 1-1000");
+			return -1;
+		}
+		return 1;
+	case OPT_MODEL:
+		o->model_path = arg;
+		return 1;
+	default:
+		return 0;
+	}
+}
+
+int vm_cli_common_apply(const char *cmd, const struct vm_cli_common *c, const struct vm_model *m,
+			struct vm_render_opts *o)
+{
+	if (c->alphabet_set)
+		o->alphabet = c->alphabet;
+	if (c->emotion && (o->emotion = vm_model_emotion(m, c->emotion)) < 0) {
+		vm_cli_error(cmd, "--emotion: the model has no emotion '%s'", c->emotion);
+		return -1;
+	}
+	if (c->voice && vm_model_profile(m, c->voice, &o->profile) < 0) {
+		vm_cli_error(cmd, "--voice: '%s' is not auto or a profile of the model", c->voice);
+		return -1;
+	}
+	if (c->lookahead_ms >= 0)
+		o->lookahead_s = c->lookahead_ms / 1e3;
+	if (c->fps > 0)
+		o->fps = c->fps;
+	return 0;
+}
+
+int vm_cmd_render(int argc, char **argv)
+{
+	static const struct option opts[] = {
+		VM_CLI_COMMON_OPTIONS,
+		{"format", required_argument, NULL, 'f'},
+		{"clip-stats", required_argument, NULL, 'c'},
+		{"output", required_argument, NULL, 'o'},
+		{"quiet", no_argument, NULL, 'q'},
+		{"help", no_argument, NULL, 'h'},
+		{NULL, 0, NULL, 0},
+	};
+	struct vm_cli_common common = VM_CLI_COMMON_INIT;
+	const char *output = NULL, *format = "csv", *stats = "running";
+	bool quiet = false;
+	int c;
+	optind = 1;
+	while ((c = getopt_long(argc, argv, "o:qh", opts, NULL)) != -1) {
+		int r = vm_cli_common_option("render", c, optarg, &common);
+		if (r < 0)
+			return 2;
+		if (r > 0)
+			continue;
+		switch (c) {
+		case 'f':
+			format = optarg;
+			break;
+		case 'c':
+			stats = optarg;
+			break;
+		case 'o':
+			output = optarg;
+			break;
+		case 'q':
+			quiet = true;
+			break;
+		case 'h':
+			return vm_cli_usage(usage, true);
+		default:
+			return vm_cli_usage(usage, false);
+		}
+	}
+	if (optind != argc - 2) {
+		vm_cli_error("render", "expects AUDIO.wav and PHONEMES (see visemed render --help)");
+		return 2;
+	}
+	if (strcmp(format, "csv") && strcmp(format, "json")) {
+		vm_cli_error("render", "--format: want csv or json, not '%s'", format);
+		return 2;
+	}
+	if (strcmp(stats, "running") && strcmp(stats, "whole")) {
+		vm_cli_error("render", "--clip-stats: want running or whole, not '%s'", stats);
+		return 2;
+	}
+	struct vm_model *m;
+	if (vm_cli_model_options("render", common.model_path, &m) < 0)
+		return 1;
+	struct vm_render_opts o;
+	vm_render_opts_init(&o, m, "render");
+	o.format = strcmp(format, "json") ? VM_RENDER_CSV : VM_RENDER_JSON;
+	o.whole_clip_stats = !strcmp(stats, "whole");
+	if (quiet)
+		o.warnings = NULL;
+	if (vm_cli_common_apply("render", &common, m, &o) < 0) {
+		vm_model_unref(m);
+		return 2;
+	}
+	FILE *out = stdout;
+	if (output && !(out = fopen(output, "w"))) {
+		vm_cli_error("render", "%s: cannot write: %s", output, strerror(errno));
+		vm_model_unref(m);
+		return 1;
+	}
+	char why[512];
+	int rc = 0;
+	if (vm_render(&o, argv[optind], argv[optind + 1], out, why, sizeof why) < 0) {
+		vm_cli_error("render", "%s", why);
+		rc = 1;
+	}
+	if (out != stdout && fclose(out) != 0 && rc == 0) {
+		vm_cli_error("render", "%s: write failed", output);
+		rc = 1;
+	}
+	vm_model_unref(m);
+	return rc;
+}

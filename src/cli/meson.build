@@ -1,0 +1,18 @@
+# The visemed program: subcommands, and the front ends they share (WAV
+# files, phoneme files, TTS, the offline renderer).
+cli_sources = files('main.c', 'cli.c', 'wav.c', 'phoneme_file.c', 'render.c',
+  'cmd_analyse.c', 'cmd_render.c')
+cli_deps = [core_dep, sndfile_dep, cjson_dep]
+cli_args = []
+if espeak_dep.found()
+  cli_sources += files('tts.c', 'cmd_say.c')
+  cli_deps += espeak_dep
+  cli_args += '-DVM_HAVE_ESPEAK=1'
+endif
+if lws_dep.found()
+  cli_sources += files('cmd_serve.c')
+  cli_deps += daemon_dep
+endif
+
+cli_inc = include_directories('.')
+# the executable itself is defined in src/meson.build, so that it is build/src/visemed

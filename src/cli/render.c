@@ -1,0 +1,364 @@
+/* visemed — the offline renderer (see render.h).
+ *
+ * Frame k stands for media time k / fps.  Before evaluating it the renderer
+ * pushes the audio up to k / fps + lookahead and hands over every phoneme
+ * starting by then, exactly what the daemon has received at that frame's
+ * deadline when its client keeps up.  Audio and phonemes are both read as a
+ * stream, so memory does not grow with the length of the input.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "phoneme_file.h"
+#include "render.h"
+#include "visemed/encode.h"
+#include "visemed/pipeline.h"
+#include "wav.h"
+
+#define CHUNK 1024
+#define READ_BLOCK 16384
+
+void vm_render_opts_init(struct vm_render_opts *o, struct vm_model *model, const char *cmd)
+{
+	*o = (struct vm_render_opts){
+		.model = model,
+		.cmd = cmd,
+		.alphabet = VM_ALPHA_SAMPA,
+		.emotion = model->default_emotion,
+		.profile = model->default_profile,
+		.lookahead_s = model->lookahead_s,
+		.fps = model->fps,
+		.format = VM_RENDER_CSV,
+		.warnings = stderr,
+	};
+}
+
+/* One render: its inputs, where it has got to, and the first error. */
+struct render {
+	const struct vm_render_opts *o;
+	const char *phonemes_path;
+	struct vm_wav *wav;
+	struct vm_phoneme_file *src;
+	struct vm_pipeline *p;
+	double rate, duration_s;
+	char *why;
+	size_t why_len;
+	/* audio: read in large blocks (libsndfile does not buffer) */
+	float block[READ_BLOCK];
+	size_t block_len, block_pos;
+	uint64_t pushed, total;
+	bool finished;
+	/* phonemes */
+	struct vm_phoneme_item item;
+	bool have_item, src_done;
+	double prev_end;
+};
+
+static int fail(struct render *r, int err, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static int fail(struct render *r, int err, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(r->why, r->why_len, fmt, ap);
+	va_end(ap);
+	return err;
+}
+
+static void warn(const struct render *r, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void warn(const struct render *r, const char *fmt, ...)
+{
+	if (!r->o->warnings)
+		return;
+	va_list ap;
+	fprintf(r->o->warnings, "visemed %s: warning: ", r->o->cmd);
+	va_start(ap, fmt);
+	vfprintf(r->o->warnings, fmt, ap);
+	va_end(ap);
+	fputc('\n', r->o->warnings);
+}
+
+/* Checks one interval against the previous one and the audio's length.
+ * Returns 1 to use it (possibly clipped), 0 to skip it (warned when `warns`),
+ * or a negative errno with the reason. */
+static int check_item(struct render *r, struct vm_phoneme_item *it, double prev_end, bool warns)
+{
+	const char *path = r->phonemes_path;
+	double duration = r->duration_s;
+	if (!isfinite(it->start_s) || !isfinite(it->end_s) || it->start_s < 0.0)
+		return fail(r, -EINVAL, "%s line %d: start must be a time >= 0 s", path, it->line);
+	if (it->end_s < it->start_s)
+		return fail(r, -EINVAL, "%s line %d: ends (%.3f s) before it starts (%.3f s)", path,
+			    it->line, it->end_s, it->start_s);
+	if (it->start_s < prev_end - 1e-6)
+		return fail(r, -EINVAL,
+			    "%s line %d: starts at %.3f s, before the previous phoneme ends "
+			    "(%.3f s); intervals must be in order and must not overlap",
+			    path, it->line, it->start_s, prev_end);
+	if (it->start_s >= duration) {
+		/* a pause stamped at the very end (TTS engines do) is no news */
+		if (warns && it->start_s > duration + 1e-3)
+			warn(r, "%s line %d: starts at %.3f s, after the audio ends (%.3f s); ignored",
+			     path, it->line, it->start_s, duration);
+		return 0;
+	}
+	if (it->end_s > duration + 1e-3) {
+		if (warns)
+			warn(r, "%s line %d: ends at %.3f s, after the audio (%.3f s); clipped", path,
+			     it->line, it->end_s, duration);
+		it->end_s = duration;
+	}
+	return 1;
+}
+
+/* One pass over the phonemes, from the first. */
+static int validate_pass(struct render *r, bool warns)
+{
+	struct vm_phoneme_item it;
+	char inner[256];
+	double prev_end = 0.0;
+	int n = 0, got;
+	while ((got = vm_phoneme_file_next(r->src, &it, inner, sizeof inner)) == 1) {
+		int c = check_item(r, &it, prev_end, warns);
+		if (c < 0)
+			return c;
+		prev_end = it.end_s;
+		n += c;
+	}
+	if (got < 0)
+		return fail(r, got, "%s: %s", r->phonemes_path, inner);
+	if (n == 0)
+		return fail(r, -EINVAL, "%s: no phonemes within the audio", r->phonemes_path);
+	return vm_phoneme_file_rewind(r->src);
+}
+
+/* Errors first (so that a failing file prints one line), then warnings. */
+static int validate(struct render *r)
+{
+	int e = validate_pass(r, false);
+	return e < 0 ? e : validate_pass(r, true);
+}
+
+static int open_inputs(struct render *r, const char *wav_path)
+{
+	char inner[256];
+	int e = vm_wav_open(wav_path, &r->wav, inner, sizeof inner);
+	if (e < 0)
+		return fail(r, e, "%s: %s", wav_path, inner);
+	r->rate = vm_wav_rate_hz(r->wav);
+	r->total = vm_wav_frames(r->wav);
+	r->duration_s = (double)r->total / r->rate;
+	if ((e = vm_phoneme_file_open(r->phonemes_path, &r->src, inner, sizeof inner)) < 0)
+		return fail(r, e, "%s: %s", r->phonemes_path, inner);
+	return validate(r);
+}
+
+/* The paper's reference: min, mean, max of the voiced frames of the whole
+ * file, as a profile of its own in a copy of the model (*out, one
+ * reference). */
+static int whole_clip_model(struct render *r, const char *wav_path, struct vm_model **out,
+			    int *profile)
+{
+	struct vm_wav *w;
+	char inner[256];
+	int e = vm_wav_open(wav_path, &w, inner, sizeof inner);
+	if (e < 0)
+		return fail(r, e, "%s: %s", wav_path, inner);
+	struct vm_analyser_config cfg;
+	vm_analyser_config_init(&cfg, vm_wav_rate_hz(w));
+	struct vm_analyser *a;
+	if ((e = vm_analyser_new(&cfg, &a)) < 0) {
+		vm_wav_close(w);
+		return fail(r, e, "out of memory");
+	}
+	float buf[CHUNK];
+	size_t got, seen = 0, nv = 0;
+	double f0[3] = {INFINITY, 0, -INFINITY}, db[3] = {INFINITY, 0, -INFINITY};
+	bool done = false;
+	while (!done) {
+		if ((got = vm_wav_read(w, buf, CHUNK)) > 0) {
+			vm_analyser_push_f32(a, buf, got);
+		} else {
+			vm_analyser_finish(a);
+			done = true;
+		}
+		struct vm_track_frame f;
+		for (; seen < vm_analyser_frames_ready(a); seen++) {
+			if (vm_analyser_frame(a, seen, &f) < 0 || !f.voiced)
+				continue;
+			nv++;
+			f0[0] = fmin(f0[0], f.f0_hz);
+			f0[1] += f.f0_hz;
+			f0[2] = fmax(f0[2], f.f0_hz);
+			db[0] = fmin(db[0], f.intensity_db);
+			db[1] += f.intensity_db;
+			db[2] = fmax(db[2], f.intensity_db);
+		}
+	}
+	vm_analyser_free(a);
+	vm_wav_close(w);
+	if (nv == 0)
+		return fail(r, -EINVAL, "%s: --clip-stats whole: the audio has no voiced frame",
+			    wav_path);
+	struct vm_model *m = malloc(sizeof *m);
+	if (!m)
+		return fail(r, -ENOMEM, "out of memory");
+	*m = *r->o->model;
+	m->refs = 1;
+	if (m->n_profiles == VM_MAX_PROFILES)
+		m->n_profiles--;
+	struct vm_voice_profile *p = &m->profiles[m->n_profiles];
+	snprintf(p->name, sizeof p->name, "whole");
+	p->f0_hz = (struct vm_ref_range){f0[0], f0[1] / (double)nv, f0[2]};
+	p->intensity_db = (struct vm_ref_range){db[0], db[1] / (double)nv, db[2]};
+	*profile = m->n_profiles++;
+	*out = m;
+	return 0;
+}
+
+static int make_pipeline(struct render *r, const char *wav_path)
+{
+	const struct vm_render_opts *o = r->o;
+	struct vm_model *m = o->model;
+	int profile = o->profile, e;
+	if (o->whole_clip_stats && (e = whole_clip_model(r, wav_path, &m, &profile)) < 0)
+		return e;
+	struct vm_pipeline_config c;
+	vm_pipeline_config_init(&c, m, r->rate);
+	c.fps = o->fps;
+	c.lookahead_s = o->lookahead_s;
+	c.emotion = o->emotion;
+	c.profile = profile;
+	char inner[200];
+	e = vm_pipeline_new(&c, &r->p, inner, sizeof inner);
+	if (m != o->model)
+		vm_model_unref(m); /* the pipeline holds it */
+	if (e < 0)
+		return fail(r, e, "bad settings (%s)", inner);
+	return 0;
+}
+
+/* The audio up to media time t_s, then the end of the stream once the file
+ * is read. */
+static void feed_audio(struct render *r, double t_s)
+{
+	uint64_t want = (uint64_t)ceil(t_s * r->rate);
+	while (!r->finished && r->pushed < want) {
+		if (r->block_pos == r->block_len) {
+			r->block_len = r->pushed < r->total ? vm_wav_read(r->wav, r->block, READ_BLOCK)
+							    : 0;
+			r->block_pos = 0;
+		}
+		if (r->block_len == 0) {
+			vm_pipeline_finish(r->p);
+			r->finished = true;
+			break;
+		}
+		size_t n = r->block_len - r->block_pos;
+		if (n > want - r->pushed)
+			n = (size_t)(want - r->pushed);
+		vm_pipeline_push_f32(r->p, r->block + r->block_pos, n);
+		r->block_pos += n;
+		r->pushed += n;
+	}
+	if (!r->finished && r->pushed >= r->total) {
+		vm_pipeline_finish(r->p);
+		r->finished = true;
+	}
+}
+
+/* Every phoneme starting by media time t_s (the file has been validated:
+ * what it still refuses is warned about and skipped). */
+static void feed_phonemes(struct render *r, double t_s)
+{
+	const struct vm_render_opts *o = r->o;
+	const struct vm_model *m = vm_pipeline_model(r->p);
+	char inner[256];
+	for (;;) {
+		if (!r->have_item && !r->src_done) {
+			if (vm_phoneme_file_next(r->src, &r->item, inner, sizeof inner) <= 0)
+				r->src_done = true;
+			else
+				r->have_item = true;
+		}
+		struct vm_phoneme_item *it = &r->item;
+		if (!r->have_item || it->start_s > t_s)
+			break;
+		r->have_item = false;
+		if (check_item(r, it, r->prev_end, false) <= 0)
+			continue;
+		r->prev_end = it->end_s;
+		enum vm_phone_class nearest = VM_PC_SILENCE;
+		vm_phone p = vm_phone_decode(o->alphabet, it->symbol, &nearest);
+		if (p == VM_PHONE_UNKNOWN)
+			warn(r, "%s line %d: unknown %s phoneme '%s'; %s", r->phonemes_path, it->line,
+			     vm_alphabet_name(o->alphabet), it->symbol,
+			     m->unknown == VM_UNKNOWN_REST ? "treated as a pause"
+							   : vm_phone_class_name(nearest));
+		int e = vm_pipeline_phoneme(r->p, p, nearest, it->start_s, it->end_s, NULL);
+		if (e < 0)
+			warn(r, "%s line %d: %s; ignored", r->phonemes_path, it->line,
+			     vm_scheduler_error_text(e));
+	}
+}
+
+static int write_frames(struct render *r, FILE *out)
+{
+	const struct vm_render_opts *o = r->o;
+	bool json = o->format == VM_RENDER_JSON;
+	char head[1024];
+	int len = json ? vm_pipeline_ready_json(r->p, NULL, NULL, head, sizeof head)
+		       : vm_encode_csv_header(head, sizeof head, vm_pipeline_model(r->p));
+	if (len < 0)
+		return fail(r, len, "internal error: header too long");
+	fputs(head, out);
+	if (json)
+		fputc('\n', out);
+	for (uint64_t k = 0;; k++) {
+		double t = (double)k / o->fps;
+		if (t >= r->duration_s)
+			break;
+		feed_audio(r, t + o->lookahead_s);
+		feed_phonemes(r, t + o->lookahead_s);
+		const char *text;
+		len = json ? vm_pipeline_frame_json(r->p, k, &text, NULL)
+			   : vm_pipeline_frame_csv(r->p, k, &text, NULL);
+		if (len < 0)
+			return fail(r, len, "internal error: frame too long");
+		fputs(text, out);
+		if (json)
+			fputc('\n', out);
+	}
+	if (json) {
+		len = vm_encode_ended(head, sizeof head, 0, 0.0, NULL);
+		fputs(head, out);
+		fputc('\n', out);
+	}
+	if (fflush(out) != 0 || ferror(out))
+		return fail(r, -EIO, "write failed: %s", strerror(errno));
+	return 0;
+}
+
+int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *phonemes_path,
+	      FILE *out, char *why, size_t why_len)
+{
+	struct render *r = calloc(1, sizeof *r);
+	if (!r) {
+		snprintf(why, why_len, "out of memory");
+		return -ENOMEM;
+	}
+	*r = (struct render){.o = o, .phonemes_path = phonemes_path, .why = why,
+			     .why_len = why_len};
+	int e;
+	if (!(o->fps >= 1.0 && o->fps <= 1000.0))
+		e = fail(r, -EINVAL, "--fps must be between 1 and 1000");
+	else if ((e = open_inputs(r, wav_path)) == 0 && (e = make_pipeline(r, wav_path)) == 0)
+		e = write_frames(r, out);
+	vm_pipeline_free(r->p);
+	vm_phoneme_file_close(r->src);
+	vm_wav_close(r->wav);
+	free(r);
+	return e;
+}

@@ -1,0 +1,40 @@
+/* visemed — the offline renderer: a WAV and a phoneme file through the
+ * pipeline (visemed/pipeline.h) the daemon's sessions run, fed as the daemon
+ * is fed when its client keeps up, so that the output is a faithful preview
+ * of the live stream. */
+#ifndef VISEMED_RENDER_H
+#define VISEMED_RENDER_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdio.h>
+
+#include "visemed/model.h"
+#include "visemed/phoneme.h"
+
+enum vm_render_format { VM_RENDER_CSV, VM_RENDER_JSON };
+
+struct vm_render_opts {
+	struct vm_model *model; /* borrowed: referenced while rendering */
+	const char *cmd;        /* names the command in warnings: "render", "say" */
+	enum vm_alphabet alphabet;
+	int emotion;
+	int profile; /* -1 auto */
+	double lookahead_s;
+	double fps;
+	enum vm_render_format format;
+	bool whole_clip_stats; /* the paper's whole-file statistics (offline only) */
+	FILE *warnings;        /* one line per warning; NULL: none */
+};
+
+/* Fills defaults from the model; warnings to stderr. */
+void vm_render_opts_init(struct vm_render_opts *o, struct vm_model *model, const char *cmd);
+
+/* Renders to `out`: every error in the phoneme file is found before any
+ * output, then warnings (unknown symbols, intervals clipped to the audio)
+ * are written, and then the frames.  Returns 0, or a negative errno with a
+ * one-line reason that names the file (and line) at fault. */
+int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *phonemes_path,
+	      FILE *out, char *why, size_t why_len);
+
+#endif

@@ -1,0 +1,255 @@
+/* visemed — messages and CSV rows (see encode.h).
+ *
+ * Hand-written rather than through cJSON or printf: it runs for every frame
+ * of every session at 60 Hz.  Numbers are written in fixed point by integer
+ * arithmetic (round half away from zero of value * 10^decimals), the same
+ * for render and the daemon, so their bytes agree.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "visemed/encode.h"
+
+size_t vm_encode_frame_max(int n_weights)
+{
+	return 160 + (size_t)n_weights * 12;
+}
+
+struct out {
+	char *p, *end;
+	bool overflow;
+};
+
+static void put_str(struct out *o, const char *s, size_t n)
+{
+	if (o->overflow || (size_t)(o->end - o->p) <= n) {
+		o->overflow = true;
+		return;
+	}
+	memcpy(o->p, s, n);
+	o->p += n;
+}
+
+#define PUT(o, lit) put_str((o), (lit), sizeof(lit) - 1)
+
+static void put_uint(struct out *o, uint64_t v)
+{
+	char digits[24];
+	int n = 0;
+	do {
+		digits[n++] = (char)('0' + v % 10);
+		v /= 10;
+	} while (v);
+	char buf[24];
+	for (int i = 0; i < n; i++)
+		buf[i] = digits[n - 1 - i];
+	put_str(o, buf, (size_t)n);
+}
+
+/* v with `decimals` digits after the point; |v| < 1e12, NaN and infinities
+ * write 0 (they cannot occur, but must never become invalid JSON). */
+static void put_fixed(struct out *o, double v, int decimals)
+{
+	static const double scale[] = {1, 10, 100, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9};
+	if (!isfinite(v) || fabs(v) >= 1e12)
+		v = 0.0;
+	if (v < 0.0) {
+		PUT(o, "-");
+		v = -v;
+	}
+	uint64_t s = (uint64_t)scale[decimals];
+	uint64_t x = (uint64_t)llround(v * scale[decimals]);
+	put_uint(o, x / s);
+	if (decimals == 0)
+		return;
+	char frac[16];
+	uint64_t f = x % s;
+	for (int i = decimals - 1; i >= 0; i--) {
+		frac[i] = (char)('0' + f % 10);
+		f /= 10;
+	}
+	PUT(o, ".");
+	put_str(o, frac, (size_t)decimals);
+}
+
+/* Weights are in [0, 1] by construction; clamping keeps it so on the wire. */
+static double clamp01(float w)
+{
+	return w > 0.0f ? (w < 1.0f ? w : 1.0) : 0.0;
+}
+
+static int finish(struct out *o, char *buf)
+{
+	if (o->overflow || o->p >= o->end)
+		return -ENOSPC;
+	*o->p = '\0';
+	return (int)(o->p - buf);
+}
+
+int vm_encode_frame_json(char *buf, size_t cap, uint64_t seq, const struct vm_frame_out *f, int n,
+			 bool with_audio)
+{
+	struct out o = {.p = buf, .end = buf + cap};
+	PUT(&o, "{\"type\":\"frame\",\"seq\":");
+	put_uint(&o, seq);
+	PUT(&o, ",\"t\":");
+	put_fixed(&o, f->t_s, VM_ENCODE_DECIMALS);
+	PUT(&o, ",\"w\":[");
+	for (int i = 0; i < n; i++) {
+		if (i)
+			PUT(&o, ",");
+		put_fixed(&o, clamp01(f->weights[i]), VM_ENCODE_DECIMALS);
+	}
+	PUT(&o, "]");
+	if (with_audio) {
+		PUT(&o, ",\"f0_hz\":");
+		put_fixed(&o, f->f0_hz, 2);
+		PUT(&o, ",\"intensity_db\":");
+		put_fixed(&o, f->intensity_db, 2);
+	}
+	PUT(&o, "}");
+	return finish(&o, buf);
+}
+
+int vm_encode_frame_csv(char *buf, size_t cap, const struct vm_frame_out *f, int n)
+{
+	struct out o = {.p = buf, .end = buf + cap};
+	put_fixed(&o, f->t_s, VM_ENCODE_DECIMALS);
+	PUT(&o, ",");
+	put_fixed(&o, f->f0_hz, 3);
+	PUT(&o, ",");
+	put_fixed(&o, f->intensity_db, 3);
+	for (int i = 0; i < n; i++) {
+		PUT(&o, ",");
+		put_fixed(&o, clamp01(f->weights[i]), VM_ENCODE_DECIMALS);
+	}
+	PUT(&o, "\n");
+	return finish(&o, buf);
+}
+
+/* A JSON string's contents: quotes, backslashes and control characters
+ * escaped; cut (at a whole escape) where the buffer ends, or once `limit`
+ * bytes are written. */
+static void put_escaped_max(struct out *o, const char *s, size_t limit)
+{
+	const char *start = o->p;
+	for (const unsigned char *p = (const unsigned char *)s;
+	     *p && !o->overflow && (size_t)(o->p - start) < limit; p++) {
+		char e[8];
+		int n = 0;
+		if (*p == '"' || *p == '\\') {
+			e[n++] = '\\';
+			e[n++] = (char)*p;
+		} else if (*p < 0x20) {
+			n = snprintf(e, sizeof e, "\\u%04x", *p);
+		} else {
+			e[n++] = (char)*p;
+		}
+		put_str(o, e, (size_t)n);
+	}
+}
+
+static void put_escaped(struct out *o, const char *s)
+{
+	put_escaped_max(o, s, SIZE_MAX);
+}
+
+/* Longest error message, escaped (a client shows it in one line). */
+#define ERROR_MESSAGE_MAX 249
+
+/* printf into the output (numbers as %g and the like). */
+static void put_fmt(struct out *o, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void put_fmt(struct out *o, const char *fmt, ...)
+{
+	char tmp[64];
+	va_list ap;
+	va_start(ap, fmt);
+	int n = vsnprintf(tmp, sizeof tmp, fmt, ap);
+	va_end(ap);
+	if (n < 0 || (size_t)n >= sizeof tmp)
+		o->overflow = true;
+	else
+		put_str(o, tmp, (size_t)n);
+}
+
+int vm_encode_csv_header(char *buf, size_t cap, const struct vm_model *m)
+{
+	struct out o = {.p = buf, .end = buf + cap};
+	PUT(&o, "time_s,f0_hz,intensity_db");
+	for (int v = 0; v < m->n_visemes; v++) {
+		PUT(&o, ",");
+		put_str(&o, m->visemes[v].name, strlen(m->visemes[v].name));
+	}
+	PUT(&o, "\n");
+	return finish(&o, buf);
+}
+
+int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r)
+{
+	struct out o = {.p = buf, .end = buf + cap};
+	PUT(&o, "{\"type\":\"ready\",");
+	if (r->session) {
+		PUT(&o, "\"session\":\"");
+		put_escaped(&o, r->session);
+		PUT(&o, "\",");
+	}
+	PUT(&o, "\"names\":[");
+	for (int v = 0; v < r->model->n_visemes; v++) {
+		if (v)
+			PUT(&o, ",");
+		PUT(&o, "\"");
+		put_escaped(&o, r->model->visemes[v].name);
+		PUT(&o, "\"");
+	}
+	put_fmt(&o, "],\"fps\":%g,\"lookahead_ms\":%g", r->fps, r->lookahead_s * 1e3);
+	if (r->pacing) {
+		PUT(&o, ",\"pacing\":\"");
+		put_escaped(&o, r->pacing);
+		PUT(&o, "\"");
+	}
+	if (r->sample_rate_hz > 0)
+		put_fmt(&o, ",\"sample_rate\":%g", r->sample_rate_hz);
+	PUT(&o, "}");
+	return finish(&o, buf);
+}
+
+int vm_encode_ended(char *buf, size_t cap, uint64_t frames, double duration_s, const char *reason)
+{
+	struct out o = {.p = buf, .end = buf + cap};
+	PUT(&o, "{\"type\":\"ended\"");
+	if (reason) {
+		PUT(&o, ",\"frames\":");
+		put_uint(&o, frames);
+		put_fmt(&o, ",\"duration_s\":%.6f,\"reason\":\"", duration_s);
+		put_escaped(&o, reason);
+		PUT(&o, "\"");
+	}
+	PUT(&o, "}");
+	return finish(&o, buf);
+}
+
+int vm_encode_error(char *buf, size_t cap, const char *code, const char *message, bool fatal)
+{
+	/* the fixed parts first, so that a long message is cut, not the
+	 * message's end */
+	size_t tail = sizeof "\",\"fatal\":false}";
+	if (cap < tail + 64)
+		return -ENOSPC;
+	struct out o = {.p = buf, .end = buf + cap - tail};
+	PUT(&o, "{\"type\":\"error\",\"code\":\"");
+	put_escaped(&o, code);
+	PUT(&o, "\",\"message\":\"");
+	put_escaped_max(&o, message, ERROR_MESSAGE_MAX);
+	o.overflow = false; /* a cut message is still a message */
+	o.end = buf + cap;
+	PUT(&o, "\",\"fatal\":");
+	if (fatal)
+		PUT(&o, "true}");
+	else
+		PUT(&o, "false}");
+	return finish(&o, buf);
+}

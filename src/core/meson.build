@@ -1,0 +1,54 @@
+# The core: every stage of the pipeline, no transport, no audio device, no
+# sockets.  Built as libvisemed, shared and static: the program and the tests
+# link the static one, `meson install` installs both with the headers of
+# include/visemed/ and visemed.pc.
+default_model_c = custom_target('default-model',
+  input: files('../../config/model.json'),
+  output: 'default_model.c',
+  command: [python, files('../../scripts/embed.py'), 'vm_default_model_json', '@INPUT@', '@OUTPUT@'])
+
+core_sources = files(
+  'analyser.c',    # audio -> pitch/intensity track (facade)
+  'pitch.c',       #   Boersma autocorrelation + fixed-lag path finder
+  'intensity.c',   #   Praat-style intensity
+  'table_cache.c', #   tables shared per (rate, pitch floor)
+  'phoneme.c',     # symbols in five alphabets -> phone inventory
+  'model.c',       # the model's queries: phone -> viseme
+  'model_json.c',  # the model from JSON
+  'weights.c',     # expressive weights, Eq. 1-2
+  'coart.c',       # co-articulation envelopes and frame combination
+  'scheduler.c',   # incremental scheduler with lookahead
+  'encode.c',      # frames and messages as protocol JSON / CSV
+  'pipeline.c',    # analyser + scheduler + encoder, as render and sessions run them
+  'version.c',
+)
+core_deps = [m_dep, fftw_dep, cjson_dep, threads_dep] # threads: the table cache's mutex
+
+libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
+  include_directories: [public_inc, util_inc],
+  dependencies: core_deps,
+  c_args: '-DVM_VERSION="@0@"'.format(meson.project_version()),
+  version: meson.project_version(),
+  soversion: '0',
+  install: true)
+core_dep = declare_dependency(link_with: libvisemed.get_static_lib(),
+  include_directories: public_inc,
+  dependencies: core_deps)
+
+install_headers(
+  '../../include/visemed/visemed.h',
+  '../../include/visemed/analyser.h',
+  '../../include/visemed/coart.h',
+  '../../include/visemed/encode.h',
+  '../../include/visemed/model.h',
+  '../../include/visemed/phoneme.h',
+  '../../include/visemed/pipeline.h',
+  '../../include/visemed/scheduler.h',
+  '../../include/visemed/weights.h',
+  subdir: 'visemed')
+
+pkg = import('pkgconfig')
+pkg.generate(libvisemed,
+  name: 'visemed',
+  filebase: 'visemed',
+  description: 'Expressive speech animation: audio and phonemes to viseme weights')

@@ -1,0 +1,291 @@
+/* visemed — one voice's pipeline (see pipeline.h). */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "visemed/encode.h"
+#include "visemed/pipeline.h"
+
+#define CHUNK 1024
+/* The longest lookahead a scheduler accepts (visemed/scheduler.h). */
+#define MAX_LOOKAHEAD_S 2.0
+
+struct vm_pipeline {
+	struct vm_pipeline_config cfg;
+	struct vm_analyser *a;
+	struct vm_scheduler *s;
+	float *weights; /* model->n_visemes */
+	struct vm_frame_out frame;
+	char *text; /* the last frame, encoded */
+	size_t text_cap;
+	float chunk[CHUNK]; /* float input with non-finite samples zeroed */
+};
+
+void vm_pipeline_config_init(struct vm_pipeline_config *c, struct vm_model *model,
+			     double sample_rate_hz)
+{
+	*c = (struct vm_pipeline_config){
+		.model = model,
+		.sample_rate_hz = sample_rate_hz,
+		.fps = model->fps,
+		.lookahead_s = model->lookahead_s,
+		.emotion = model->default_emotion,
+		.profile = model->default_profile,
+		.max_events = 256,
+	};
+}
+
+/* The sizing rule: the analyser keeps every frame the scheduler may still
+ * read.  A phoneme's statistics are taken over its whole interval, up to the
+ * scheduler's longest phoneme, when its frame is evaluated, up to the longest
+ * lookahead later; a second covers the analyser's own latency and the
+ * co-articulation tails. */
+static double history_s(const struct vm_scheduler_config *sc)
+{
+	return sc->max_phoneme_s + 2.0 * MAX_LOOKAHEAD_S + 1.0;
+}
+
+static int check(const struct vm_pipeline_config *c, char *why, size_t why_len)
+{
+	const struct vm_model *m = c->model;
+	const char *bad = NULL;
+	if (!m)
+		bad = "no model";
+	else if (!(c->fps >= 1.0 && c->fps <= 1000.0))
+		bad = "fps must be between 1 and 1000";
+	else if (!(c->lookahead_s >= 0.0 && c->lookahead_s <= MAX_LOOKAHEAD_S))
+		bad = "lookahead must be 0-2000 ms";
+	else if (c->emotion < 0 || c->emotion >= m->n_emotions)
+		bad = "no such emotion in the model";
+	else if (c->profile < -1 || c->profile >= m->n_profiles)
+		bad = "no such voice profile in the model";
+	else if (c->max_events < 2)
+		bad = "the phoneme queue needs room for 2 at least";
+	if (bad) {
+		snprintf(why, why_len, "%s", bad);
+		return -EINVAL;
+	}
+	return 0;
+}
+
+/* The parts for configuration c into *a (kept when given and of the same
+ * rate) and *s. */
+static int build(const struct vm_pipeline_config *c, struct vm_analyser **a,
+		 struct vm_scheduler **s, char *why, size_t why_len)
+{
+	struct vm_scheduler_config sc;
+	vm_scheduler_config_init(&sc, c->model);
+	sc.lookahead_s = c->lookahead_s;
+	sc.emotion = c->emotion;
+	sc.profile = c->profile;
+	sc.max_events = c->max_events;
+	if (!*a) {
+		struct vm_analyser_config ac;
+		vm_analyser_config_init(&ac, c->sample_rate_hz);
+		ac.history_s = history_s(&sc);
+		int r = vm_analyser_config_check(&ac, why, why_len);
+		if (r < 0)
+			return r;
+		if ((r = vm_analyser_new(&ac, a)) < 0) {
+			snprintf(why, why_len, "out of memory");
+			return r;
+		}
+	}
+	int r = vm_scheduler_new(&sc, *a, s);
+	if (r < 0)
+		snprintf(why, why_len, r == -ENOMEM ? "out of memory" : "bad scheduler settings");
+	return r;
+}
+
+static int size_buffers(struct vm_pipeline *p, const struct vm_model *m)
+{
+	size_t cap = vm_encode_frame_max(m->n_visemes);
+	if (p->weights && p->text_cap >= cap && p->cfg.model &&
+	    p->cfg.model->n_visemes >= m->n_visemes)
+		return 0;
+	float *w = calloc((size_t)m->n_visemes, sizeof *w);
+	char *text = malloc(cap);
+	if (!w || !text) {
+		free(w);
+		free(text);
+		return -ENOMEM;
+	}
+	free(p->weights);
+	free(p->text);
+	p->weights = w;
+	p->text = text;
+	p->text_cap = cap;
+	return 0;
+}
+
+int vm_pipeline_new(const struct vm_pipeline_config *c, struct vm_pipeline **out, char *why,
+		    size_t why_len)
+{
+	int r = check(c, why, why_len);
+	if (r < 0)
+		return r;
+	struct vm_pipeline *p = calloc(1, sizeof *p);
+	if (!p) {
+		snprintf(why, why_len, "out of memory");
+		return -ENOMEM;
+	}
+	if ((r = size_buffers(p, c->model)) < 0) {
+		snprintf(why, why_len, "out of memory");
+		goto fail;
+	}
+	if ((r = build(c, &p->a, &p->s, why, why_len)) < 0)
+		goto fail;
+	p->cfg = *c;
+	vm_model_ref(c->model);
+	*out = p;
+	return 0;
+fail:
+	vm_pipeline_free(p);
+	return r;
+}
+
+void vm_pipeline_free(struct vm_pipeline *p)
+{
+	if (!p)
+		return;
+	vm_scheduler_free(p->s);
+	vm_analyser_free(p->a);
+	vm_model_unref(p->cfg.model);
+	free(p->weights);
+	free(p->text);
+	free(p);
+}
+
+int vm_pipeline_restart(struct vm_pipeline *p, const struct vm_pipeline_config *c, char *why,
+			size_t why_len)
+{
+	int r = check(c, why, why_len);
+	if (r < 0)
+		return r;
+	if (size_buffers(p, c->model) < 0) {
+		snprintf(why, why_len, "out of memory");
+		return -ENOMEM;
+	}
+	struct vm_analyser *a = c->sample_rate_hz == p->cfg.sample_rate_hz ? p->a : NULL;
+	struct vm_scheduler *s = NULL;
+	if ((r = build(c, &a, &s, why, why_len)) < 0) {
+		if (a != p->a)
+			vm_analyser_free(a);
+		return r;
+	}
+	if (a == p->a) {
+		vm_analyser_reset(a);
+	} else {
+		vm_analyser_free(p->a);
+		p->a = a;
+	}
+	vm_scheduler_free(p->s);
+	p->s = s;
+	vm_model_ref(c->model);
+	vm_model_unref(p->cfg.model);
+	p->cfg = *c;
+	return 0;
+}
+
+int vm_pipeline_push_s16(struct vm_pipeline *p, const int16_t *samples, size_t n)
+{
+	return vm_analyser_push_s16(p->a, samples, n);
+}
+
+int vm_pipeline_push_f32(struct vm_pipeline *p, const float *samples, size_t n)
+{
+	while (n) {
+		size_t k = n < CHUNK ? n : CHUNK;
+		for (size_t i = 0; i < k; i++) /* NaN/Inf would poison the track */
+			p->chunk[i] = isfinite(samples[i]) ? samples[i] : 0.0f;
+		int r = vm_analyser_push_f32(p->a, p->chunk, k);
+		if (r < 0)
+			return r;
+		samples += k;
+		n -= k;
+	}
+	return 0;
+}
+
+void vm_pipeline_finish(struct vm_pipeline *p)
+{
+	vm_analyser_finish(p->a);
+}
+
+int vm_pipeline_phoneme(struct vm_pipeline *p, vm_phone phone, enum vm_phone_class nearest,
+			double start_s, double end_s, bool *late)
+{
+	return vm_scheduler_add(p->s, phone, nearest, start_s, end_s, late);
+}
+
+int vm_pipeline_emotion(struct vm_pipeline *p, double from_s, int emotion)
+{
+	return vm_scheduler_set_emotion(p->s, from_s, emotion);
+}
+
+static int evaluate(struct vm_pipeline *p, uint64_t k, const struct vm_frame_out **frame)
+{
+	p->frame = (struct vm_frame_out){.weights = p->weights};
+	int r = vm_scheduler_frame(p->s, (double)k / p->cfg.fps, &p->frame);
+	if (r == 0 && frame)
+		*frame = &p->frame;
+	return r;
+}
+
+int vm_pipeline_frame_json(struct vm_pipeline *p, uint64_t k, const char **text,
+			   const struct vm_frame_out **frame)
+{
+	int r = evaluate(p, k, frame);
+	if (r < 0)
+		return r;
+	r = vm_encode_frame_json(p->text, p->text_cap, k, &p->frame, p->cfg.model->n_visemes, true);
+	*text = p->text;
+	return r;
+}
+
+int vm_pipeline_frame_csv(struct vm_pipeline *p, uint64_t k, const char **text,
+			  const struct vm_frame_out **frame)
+{
+	int r = evaluate(p, k, frame);
+	if (r < 0)
+		return r;
+	r = vm_encode_frame_csv(p->text, p->text_cap, &p->frame, p->cfg.model->n_visemes);
+	*text = p->text;
+	return r;
+}
+
+int vm_pipeline_ready_json(const struct vm_pipeline *p, const char *session, const char *pacing,
+			   char *buf, size_t cap)
+{
+	struct vm_ready_info r = {
+		.model = p->cfg.model,
+		.fps = p->cfg.fps,
+		.lookahead_s = p->cfg.lookahead_s,
+		.session = session,
+		.pacing = pacing,
+		.sample_rate_hz = session ? p->cfg.sample_rate_hz : 0.0,
+	};
+	return vm_encode_ready(buf, cap, &r);
+}
+
+const struct vm_pipeline_config *vm_pipeline_config(const struct vm_pipeline *p)
+{
+	return &p->cfg;
+}
+
+const struct vm_model *vm_pipeline_model(const struct vm_pipeline *p)
+{
+	return p->cfg.model;
+}
+
+struct vm_analyser *vm_pipeline_analyser(struct vm_pipeline *p)
+{
+	return p->a;
+}
+
+struct vm_scheduler *vm_pipeline_scheduler(struct vm_pipeline *p)
+{
+	return p->s;
+}

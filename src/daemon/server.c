@@ -1,0 +1,1068 @@
+/* visemed — the daemon's transport: libwebsockets, the pacing clock,
+ * signals, HTTP health and metrics, capture.  Protocol logic lives in
+ * src/session.c; this file moves bytes and time.
+ *
+ * Everything runs on the main thread inside the lws event loop (DESIGN §5).
+ * Three file descriptors are adopted into the loop as raw files:
+ *   - a timerfd ticking at 4 x fps on absolute CLOCK_MONOTONIC expirations
+ *     (the kernel re-arms it from its previous expiry, so it never drifts);
+ *     each tick sends the frames that are due and checks for stalled clients;
+ *   - a signalfd for SIGTERM, SIGINT and SIGHUP;
+ * Outgoing data per connection: a one-frame slot (latest frame wins) and a
+ * short queue of control messages, all preallocated when it connects; a
+ * consumer that takes nothing for client_max_lag_s is closed.  The tick's
+ * frames go straight to their sockets, many per system call on io_uring
+ * (sendq.h) when the kernel allows it.
+ */
+#include <errno.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/signalfd.h>
+#include <sys/timerfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <libwebsockets.h>
+#ifdef VM_HAVE_LIBEV
+#include <ev.h>
+#endif
+
+#include "metrics.h"
+#include "notify.h"
+#include "sendq.h"
+#include "server.h"
+#include "session.h"
+#include "sockstat.h"
+#include "visemed/encode.h"
+#ifdef VM_HAVE_PORTAUDIO
+#include "capture.h"
+#endif
+
+#define NS 1000000000LL
+#define CTRL_SLOTS 16
+#define CTRL_MAX 1024
+#define SHUTDOWN_GRACE_NS (NS * 9 / 10)
+#define CAPTURE_CHUNK 4096
+/* Looks for stalled clients: every eighth of client_max_lag_s, at most
+ * every 0.1 s (each look costs a system call per connection). */
+#define STALL_CHECK_MIN_NS (NS / 10)
+#define STALL_CHECK_PARTS 8
+#define SENDQ_BATCH 64       /* frames per io_uring submission */
+
+struct conn {
+	struct lws *wsi;
+	struct vm_session *session;
+	struct conn *prev, *next;
+	bool is_http;
+	/* outgoing */
+	unsigned char *frame; /* LWS_PRE + frame_cap */
+	size_t frame_cap, frame_len;
+	bool frame_pending;
+	bool in_flight;          /* queued in srv.sendq, result not yet known */
+	size_t flight_hdr;       /* its WebSocket header, before frame + LWS_PRE */
+	unsigned char *ctrl[CTRL_SLOTS]; /* LWS_PRE + CTRL_MAX each */
+	size_t ctrl_len[CTRL_SLOTS];
+	/* messages leave in the order they were queued ("ended" after the
+	 * last frame): each gets a number */
+	uint64_t queued, frame_order, ctrl_order[CTRL_SLOTS];
+	int ctrl_head, ctrl_n;
+	int64_t waiting_since_ns; /* oldest unsent message; 0 = nothing waits */
+	bool close_after;         /* close once the queue is written */
+	int64_t stall_since_ns;   /* data has waited, untaken, since (check_stalled) */
+	uint64_t acked;           /* bytes its peer had acknowledged then */
+	bool closing;
+	/* incoming */
+	char *rx;
+	size_t rx_len, rx_cap;
+	bool rx_too_big, rx_binary_started;
+	/* HTTP */
+	char *http_body;
+	size_t http_len;
+};
+
+struct server {
+	struct vm_server_config cfg;
+	const char *config_path;
+	void (*overrides)(struct vm_server_config *, void *);
+	void *overrides_arg;
+	struct lws_context *ctx;
+	void *ev; /* the libev loop (epoll) lws runs on; NULL: lws_service() and poll() */
+	struct lws_vhost *vh;
+	struct vm_model *model; /* for new utterances; running ones hold theirs */
+	struct vm_session **sessions;
+	size_t n_sessions, sessions_cap;
+	struct vm_session *capture_session;
+	struct conn *conns;
+	int timer_fd, signal_fd;
+	int64_t tick_next_ns, tick_period_ns; /* the timer's next nominal expiry */
+	size_t analyse_from;      /* first session of the next tick's ingest */
+	int64_t next_stall_check_ns;
+	int64_t next_expiry_check_ns;
+	bool stopping;
+	int64_t stop_deadline_ns;
+	int exit_code;
+	struct vm_notify *notify;
+	struct vm_sendq *sendq; /* NULL: each frame through lws_write() */
+	bool batching;          /* in make_frames(): frames go to sendq */
+#ifdef VM_HAVE_PORTAUDIO
+	struct vm_capture *capture;
+	bool capture_was_up;
+	float *capture_buf;
+#endif
+};
+
+static struct server srv;
+
+static int64_t now_ns(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (int64_t)ts.tv_sec * NS + ts.tv_nsec;
+}
+
+/* ---- outgoing ---- */
+
+/* The header of an unmasked final text frame of len bytes (RFC 6455 5.2),
+ * written just before the payload at p; returns its length. */
+static size_t ws_text_header(unsigned char *p, size_t len)
+{
+	if (len < 126) {
+		p[-2] = 0x81;
+		p[-1] = (unsigned char)len;
+		return 2;
+	}
+	if (len < 65536) {
+		p[-4] = 0x81;
+		p[-3] = 126;
+		p[-2] = (unsigned char)(len >> 8);
+		p[-1] = (unsigned char)len;
+		return 4;
+	}
+	p[-10] = 0x81;
+	p[-9] = 127;
+	for (int i = 0; i < 8; i++)
+		p[-1 - i] = (unsigned char)((uint64_t)len >> (8 * i));
+	return 10;
+}
+
+/* A paced frame is written straight from the tick when nothing else waits
+ * for this connection: it leaves at the tick's time, not after whatever the
+ * next pass of the event loop brings, and costs no extra pass.  In the tick
+ * it joins the io_uring batch (frame_sent() has its result); a short write
+ * is kept by libwebsockets (lws_partial_buffered) and finished on POLLOUT
+ * before anything else; until then frames take the slot. */
+static bool conn_write_now(struct conn *c, const char *msg, size_t len)
+{
+	if (c->frame_pending || c->ctrl_n || c->close_after || c->in_flight ||
+	    len > c->frame_cap || lws_partial_buffered(c->wsi))
+		return false;
+	unsigned char *payload = c->frame + LWS_PRE;
+	memcpy(payload, msg, len);
+	if (srv.batching) {
+		/* the WebSocket framing libwebsockets would add: no extension
+		 * is negotiated, and a server does not mask */
+		c->flight_hdr = ws_text_header(payload, len);
+		c->frame_len = len;
+		c->in_flight = true;
+		vm_sendq_add(srv.sendq, lws_get_socket_fd(c->wsi), payload - c->flight_hdr,
+			     c->flight_hdr + len, c);
+		return true;
+	}
+	if (lws_write(c->wsi, payload, len, LWS_WRITE_TEXT) < (int)len) {
+		c->closing = true; /* the socket failed: close it from its callback */
+		lws_callback_on_writable(c->wsi);
+	}
+	return true;
+}
+
+/* Something waits for this connection: note since when, ask for POLLOUT. */
+static void conn_wait(struct conn *c)
+{
+	if (!c->waiting_since_ns)
+		c->waiting_since_ns = now_ns();
+	lws_callback_on_writable(c->wsi);
+}
+
+/* The frame at c->frame + LWS_PRE (frame_len bytes) waits in the slot,
+ * replacing one that waited there (latest frame wins). */
+static void slot_frame(struct conn *c)
+{
+	if (c->frame_pending)
+		vm_metrics.frames_dropped++;
+	c->frame_pending = true;
+	c->frame_order = ++c->queued;
+	conn_wait(c);
+}
+
+/* The result of a batched frame (vm_sendq_done_fn). */
+static void frame_sent(void *tag, int result, void *arg)
+{
+	(void)arg;
+	struct conn *c = tag;
+	size_t total = c->flight_hdr + c->frame_len;
+	c->in_flight = false;
+	vm_metrics.frames_batched++;
+	if (result == (int)total)
+		return;
+	if (result == -EAGAIN || result == -EWOULDBLOCK) {
+		slot_frame(c); /* the socket took nothing */
+		return;
+	}
+	if (result > 0) {
+		/* The rest of the frame must leave before any other byte:
+		 * libwebsockets keeps it and drains it first (a raw write on
+		 * a WebSocket connection is lws_issue_raw()). */
+		vm_metrics.frames_partial++;
+		unsigned char *rest = c->frame + LWS_PRE - c->flight_hdr + result;
+		if (lws_write(c->wsi, rest, total - (size_t)result, LWS_WRITE_RAW) >= 0)
+			return;
+	}
+	c->closing = true; /* the socket failed: close it from its callback */
+	lws_callback_on_writable(c->wsi);
+}
+
+static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
+{
+	struct conn *c = p;
+	if (c->closing)
+		return;
+	if (kind == VM_SEND_FRAME_NOW && conn_write_now(c, msg, len))
+		return;
+	if (kind != VM_SEND_CONTROL) {
+		if (len > c->frame_cap)
+			return;
+		if (c->in_flight) /* the slot's buffer is being sent: finish that */
+			vm_sendq_flush(srv.sendq);
+		memcpy(c->frame + LWS_PRE, msg, len);
+		c->frame_len = len;
+		slot_frame(c);
+		return;
+	}
+	if (c->ctrl_n == CTRL_SLOTS || len > CTRL_MAX) {
+		vm_metrics.log_suppressed++;
+		return;
+	}
+	int at = (c->ctrl_head + c->ctrl_n) % CTRL_SLOTS;
+	memcpy(c->ctrl[at] + LWS_PRE, msg, len);
+	c->ctrl_len[at] = len;
+	c->ctrl_order[at] = ++c->queued;
+	c->ctrl_n++;
+	conn_wait(c);
+}
+
+static void conn_close(void *p)
+{
+	struct conn *c = p;
+	c->close_after = true;
+	lws_callback_on_writable(c->wsi);
+}
+
+static bool conn_frame_pending(void *p)
+{
+	return ((struct conn *)p)->frame_pending;
+}
+
+static void conn_pause(void *p, bool paused)
+{
+	struct conn *c = p;
+	if (!c->closing)
+		lws_rx_flow_control(c->wsi, paused ? 0 : 1);
+}
+
+static const struct vm_session_ops session_ops = {
+	.send = conn_send,
+	.close = conn_close,
+	.frame_pending = conn_frame_pending,
+	.pause = conn_pause,
+};
+
+/* Writes one queued message; returns -1 to close the connection. */
+static int conn_writable(struct conn *c)
+{
+	if (c->closing)
+		return -1;
+	unsigned char *buf;
+	size_t len;
+	bool frame = false;
+	bool frame_first = c->frame_pending &&
+			   (!c->ctrl_n || c->frame_order < c->ctrl_order[c->ctrl_head]);
+	if (c->ctrl_n && !frame_first) {
+		buf = c->ctrl[c->ctrl_head];
+		len = c->ctrl_len[c->ctrl_head];
+	} else if (c->frame_pending) {
+		buf = c->frame;
+		len = c->frame_len;
+		frame = true;
+	} else {
+		if (c->close_after) {
+			lws_close_reason(c->wsi, LWS_CLOSE_STATUS_POLICY_VIOLATION, NULL, 0);
+			return -1;
+		}
+		return 0;
+	}
+	if (lws_write(c->wsi, buf + LWS_PRE, len, LWS_WRITE_TEXT) < (int)len)
+		return -1;
+	if (frame) {
+		c->frame_pending = false;
+		if (c->session)
+			vm_session_writable(c->session, c);
+	} else {
+		c->ctrl_head = (c->ctrl_head + 1) % CTRL_SLOTS;
+		c->ctrl_n--;
+	}
+	c->waiting_since_ns = (c->ctrl_n || c->frame_pending) ? now_ns() : 0;
+	if (c->ctrl_n || c->frame_pending || c->close_after)
+		lws_callback_on_writable(c->wsi);
+	return 0;
+}
+
+static void send_fatal(struct conn *c, enum vm_error_code e, const char *message)
+{
+	char buf[512];
+	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
+	vm_metrics.rejected[e]++;
+	conn_send(c, buf, n, VM_SEND_CONTROL);
+	conn_close(c);
+}
+
+/* ---- sessions ---- */
+
+static struct vm_session_config session_config(void)
+{
+	return (struct vm_session_config){
+		.model = srv.model,
+		.ops = &session_ops,
+		.fps = srv.cfg.fps,
+		.lookahead_s = srv.cfg.lookahead_s,
+		.max_clients = srv.cfg.max_clients_per_session,
+		.max_events = srv.cfg.max_phonemes,
+		.idle_timeout_s = srv.cfg.session_idle_timeout_s,
+		.log_lines_per_s = srv.cfg.log_lines_per_s,
+	};
+}
+
+static struct vm_session *find_session(const char *id)
+{
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		if (!strcmp(vm_session_id(srv.sessions[i]), id))
+			return srv.sessions[i];
+	return NULL;
+}
+
+static struct vm_session *open_session(const char *id)
+{
+	struct vm_session *s = find_session(id);
+	if (s || srv.n_sessions >= srv.cfg.max_sessions)
+		return s;
+	struct vm_session_config sc = session_config();
+	if (vm_session_new(id, &sc, &s) < 0)
+		return NULL;
+	srv.sessions[srv.n_sessions++] = s;
+	vm_metrics.sessions = srv.n_sessions;
+	return s;
+}
+
+static void drop_expired_sessions(int64_t now)
+{
+	for (size_t i = 0; i < srv.n_sessions;) {
+		if (vm_session_expired(srv.sessions[i], now)) {
+			vm_session_free(srv.sessions[i]);
+			srv.sessions[i] = srv.sessions[--srv.n_sessions];
+		} else {
+			i++;
+		}
+	}
+	vm_metrics.sessions = srv.n_sessions;
+}
+
+/* ---- connections ---- */
+
+static int conn_init(struct conn *c, struct lws *wsi)
+{
+	memset(c, 0, sizeof *c);
+	c->wsi = wsi;
+	c->frame_cap = vm_encode_frame_max(VM_MAX_VISEMES);
+	c->frame = malloc(LWS_PRE + c->frame_cap);
+	if (!c->frame)
+		return -1;
+	for (int i = 0; i < CTRL_SLOTS; i++)
+		if (!(c->ctrl[i] = malloc(LWS_PRE + CTRL_MAX)))
+			return -1;
+	c->next = srv.conns;
+	if (srv.conns)
+		srv.conns->prev = c;
+	srv.conns = c;
+	return 0;
+}
+
+static void conn_destroy(struct conn *c)
+{
+	if (c->session) {
+		vm_session_detach(c->session, c, now_ns());
+		c->session = NULL;
+		vm_metrics.clients--;
+	}
+	if (c->prev)
+		c->prev->next = c->next;
+	else if (srv.conns == c)
+		srv.conns = c->next;
+	if (c->next)
+		c->next->prev = c->prev;
+	c->prev = c->next = NULL;
+	free(c->frame);
+	for (int i = 0; i < CTRL_SLOTS; i++)
+		free(c->ctrl[i]);
+	free(c->rx);
+	free(c->http_body);
+	c->frame = NULL;
+	c->rx = NULL;
+	c->http_body = NULL;
+	memset(c->ctrl, 0, sizeof c->ctrl);
+}
+
+static void on_established(struct conn *c, struct lws *wsi)
+{
+	char path[256] = "", id[72];
+	vm_metrics.connections_total++;
+	if (conn_init(c, wsi) < 0) {
+		lws_set_timeout(wsi, PENDING_TIMEOUT_USER_OK, LWS_TO_KILL_ASYNC);
+		return;
+	}
+	lws_hdr_copy(wsi, path, sizeof path, WSI_TOKEN_GET_URI);
+	if (srv.stopping) {
+		send_fatal(c, VM_ERR_SHUTDOWN, "the daemon is stopping");
+		return;
+	}
+	if (!vm_protocol_session_id(path, id, sizeof id)) {
+		send_fatal(c, VM_ERR_BAD_PATH,
+			   "connect to /v1/sessions/{id}, id of 1-64 characters A-Za-z0-9_.-");
+		return;
+	}
+	struct vm_session *s = open_session(id);
+	if (!s) {
+		char msg[128];
+		snprintf(msg, sizeof msg, "the daemon already serves %zu sessions", srv.n_sessions);
+		send_fatal(c, VM_ERR_TOO_MANY_SESSIONS, msg);
+		return;
+	}
+	if (vm_session_attach(s, c, now_ns()) == 0) {
+		c->session = s;
+		vm_metrics.clients++;
+	}
+}
+
+/* Text messages may arrive in fragments: reassemble up to the limit. */
+static void on_receive(struct conn *c, const void *in, size_t len)
+{
+	struct lws *wsi = c->wsi;
+	bool first = lws_is_first_fragment(wsi), last = lws_is_final_fragment(wsi);
+	if (!c->session)
+		return;
+	int64_t now = now_ns();
+	if (lws_frame_is_binary(wsi)) {
+		vm_session_audio(c->session, c, in, len, first, last, now);
+		return;
+	}
+	if (first) {
+		c->rx_len = 0;
+		c->rx_too_big = false;
+	}
+	if (!c->rx_too_big) {
+		if (c->rx_len + len > srv.cfg.max_message_bytes) {
+			c->rx_too_big = true;
+			char msg[128];
+			snprintf(msg, sizeof msg, "a message larger than %zu bytes; discarded",
+				 srv.cfg.max_message_bytes);
+			vm_session_error(c->session, c, VM_ERR_TOO_BIG, msg);
+		} else {
+			if (c->rx_len + len > c->rx_cap) {
+				size_t cap = c->rx_cap ? c->rx_cap : 4096;
+				while (cap < c->rx_len + len)
+					cap *= 2;
+				char *p = realloc(c->rx, cap);
+				if (!p) {
+					c->rx_too_big = true;
+					return;
+				}
+				c->rx = p;
+				c->rx_cap = cap;
+			}
+			memcpy(c->rx + c->rx_len, in, len);
+			c->rx_len += len;
+		}
+	}
+	if (last && !c->rx_too_big)
+		vm_session_text(c->session, c, c->rx, c->rx_len, now);
+}
+
+/* ---- HTTP ---- */
+
+static int http_request(struct conn *c, struct lws *wsi, const char *uri)
+{
+	memset(c, 0, sizeof *c);
+	c->is_http = true;
+	int status = HTTP_STATUS_OK;
+	const char *type = "text/plain; charset=utf-8";
+	if (!strcmp(uri, "/healthz")) {
+		c->http_body = strdup(srv.stopping ? "stopping\n" : "ok\n");
+		if (srv.stopping)
+			status = HTTP_STATUS_SERVICE_UNAVAILABLE;
+	} else if (!strcmp(uri, "/metrics")) {
+		size_t cap = 16384;
+		c->http_body = malloc(cap);
+		int n = c->http_body ? vm_metrics_render(&vm_metrics, c->http_body, cap) : -1;
+		if (n < 0) {
+			free(c->http_body);
+			c->http_body = NULL;
+		}
+		type = "text/plain; version=0.0.4; charset=utf-8";
+	} else {
+		c->http_body = strdup("not found: visemed serves /healthz, /metrics and "
+				      "WebSocket sessions at /v1/sessions/{id}\n");
+		status = HTTP_STATUS_NOT_FOUND;
+	}
+	if (!c->http_body)
+		return -1;
+	c->http_len = strlen(c->http_body);
+	unsigned char hdr[LWS_PRE + 512], *start = hdr + LWS_PRE, *p = start,
+					  *end = hdr + sizeof hdr - 1;
+	if (lws_add_http_common_headers(wsi, (unsigned int)status, type, c->http_len, &p, end) ||
+	    lws_finalize_write_http_header(wsi, start, &p, end))
+		return -1;
+	lws_callback_on_writable(wsi);
+	return 0;
+}
+
+static int http_writable(struct conn *c, struct lws *wsi)
+{
+	if (!c->http_body)
+		return -1;
+	unsigned char *buf = malloc(LWS_PRE + c->http_len);
+	if (!buf)
+		return -1;
+	memcpy(buf + LWS_PRE, c->http_body, c->http_len);
+	int n = lws_write(wsi, buf + LWS_PRE, c->http_len, LWS_WRITE_HTTP_FINAL);
+	free(buf);
+	free(c->http_body);
+	c->http_body = NULL;
+	if (n < (int)c->http_len)
+		return -1;
+	return lws_http_transaction_completed(wsi) ? -1 : 0;
+}
+
+/* ---- the clock, signals, capture ---- */
+
+static void reload(void);
+
+/* A client has stalled when something has waited for it (in our slots, in
+ * libwebsockets, or in its socket, unsent because its receive window is
+ * closed) and it has taken nothing (no byte acknowledged) for
+ * client_max_lag_s.  Frames are written straight into the socket, so the
+ * kernel's queue, not only our slots, tells whether it reads. */
+static bool conn_stalled(struct conn *c, int64_t now, int64_t lag)
+{
+	bool waits = c->waiting_since_ns || lws_partial_buffered(c->wsi);
+	struct vm_sockstat st = {0};
+	if (vm_sockstat(lws_get_socket_fd(c->wsi), &st) == 0 && st.unsent)
+		waits = true;
+	if (!waits || !c->stall_since_ns || (st.unsent && st.acked != c->acked))
+		c->stall_since_ns = waits ? now : 0; /* nothing waits, or it took some */
+	if (st.unsent)
+		c->acked = st.acked;
+	return waits && now - c->stall_since_ns > lag;
+}
+
+static void check_stalled(int64_t now)
+{
+	int64_t lag = (int64_t)(srv.cfg.client_max_lag_s * NS);
+	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (c->closing || c->is_http || !conn_stalled(c, now, lag))
+			continue;
+		/* Its socket is full: no message can reach it; just close. */
+		vm_metrics.rejected[VM_ERR_TOO_SLOW]++;
+		fprintf(stderr, "visemed: closing a client of session %s: it took nothing for %g s\n",
+			c->session ? vm_session_id(c->session) : "-", srv.cfg.client_max_lag_s);
+		c->closing = true;
+		lws_set_timeout(c->wsi, PENDING_TIMEOUT_USER_OK, LWS_TO_KILL_ASYNC);
+	}
+}
+
+#ifdef VM_HAVE_PORTAUDIO
+static void poll_capture(int64_t now)
+{
+	if (!srv.capture)
+		return;
+	bool up;
+	size_t n;
+	do {
+		n = vm_capture_poll(srv.capture, now, srv.capture_buf, CAPTURE_CHUNK, &up);
+		if (up && !srv.capture_was_up) {
+			vm_session_start_local(srv.capture_session, srv.cfg.capture.sample_rate, now);
+		} else if (!up && srv.capture_was_up) {
+			vm_session_end_local(srv.capture_session, "device_lost");
+		}
+		srv.capture_was_up = up;
+		vm_session_local_audio(srv.capture_session, srv.capture_buf, n, now);
+	} while (n == CAPTURE_CHUNK);
+	vm_metrics.capture_up = up;
+	vm_metrics.ring_overruns = vm_capture_overruns(srv.capture);
+}
+#endif
+
+static void stop_loop(void)
+{
+#ifdef VM_HAVE_LIBEV
+	if (srv.ev) {
+		ev_break(srv.ev, EVBREAK_ALL);
+		return;
+	}
+#endif
+	lws_cancel_service(srv.ctx);
+}
+
+/* The frames due at this tick.  Each is made from all the audio received
+ * for it, analysed just before, while the tick is within its period; past
+ * that (an overloaded daemon) frames keep their time and use what has been
+ * analysed, and producers whose audio waits are paused (TCP slows them down)
+ * until it is. */
+static void make_frames(int64_t tick_ns, int64_t t0)
+{
+	int64_t budget_end = t0 + srv.tick_period_ns;
+	bool in_budget = true;
+	srv.batching = srv.sendq != NULL;
+	for (size_t i = 0; i < srv.n_sessions; i++) {
+		if (vm_session_tick_ex(srv.sessions[i], tick_ns, in_budget) && in_budget &&
+		    now_ns() > budget_end)
+			in_budget = false;
+	}
+	if (srv.batching) {
+		vm_sendq_flush(srv.sendq);
+		srv.batching = false;
+		vm_metrics.batch_syscalls = vm_sendq_syscalls(srv.sendq);
+	}
+	if (!in_budget)
+		vm_metrics.ticks_over_budget++;
+}
+
+/* The frames are out: now the audio that came in since, up to three
+ * quarters of the period from the tick's start, starting each time where the
+ * last one stopped; what is left waits for its session's next frame or
+ * tick. */
+static void analyse_received(int64_t t0)
+{
+	int64_t budget_end = t0 + srv.tick_period_ns * 3 / 4;
+	size_t n = srv.n_sessions;
+	for (size_t k = 0; k < n; k++) {
+		if (vm_session_analyse(srv.sessions[(srv.analyse_from + k) % n]) &&
+		    now_ns() > budget_end) {
+			srv.analyse_from = (srv.analyse_from + k + 1) % n;
+			break;
+		}
+	}
+}
+
+static void on_tick(void)
+{
+	uint64_t expirations = 0;
+	if (read(srv.timer_fd, &expirations, sizeof expirations) != sizeof expirations)
+		return;
+	int64_t t0 = now_ns();
+	/* Frame deadlines are compared with the nominal time of this tick, not
+	 * with when the loop got round to the timer: each frame then leaves at
+	 * the tick the grid chooses, however late this wake-up was. */
+	srv.tick_next_ns += (int64_t)expirations * srv.tick_period_ns;
+	int64_t tick_ns = srv.tick_next_ns - srv.tick_period_ns;
+	vm_metrics.ticks++;
+	if (expirations > 1)
+		vm_metrics.ticks_late += expirations - 1;
+#ifdef VM_HAVE_PORTAUDIO
+	poll_capture(t0);
+#endif
+	make_frames(tick_ns, t0);
+	analyse_received(t0);
+	if (t0 >= srv.next_stall_check_ns) {
+		int64_t every = (int64_t)(srv.cfg.client_max_lag_s * NS) / STALL_CHECK_PARTS;
+		srv.next_stall_check_ns = t0 + (every > STALL_CHECK_MIN_NS ? every : STALL_CHECK_MIN_NS);
+		check_stalled(t0);
+	}
+	if (t0 >= srv.next_expiry_check_ns) { /* idle timeouts are seconds */
+		srv.next_expiry_check_ns = t0 + NS / 4;
+		drop_expired_sessions(t0);
+	}
+	vm_notify_watchdog(srv.notify, t0);
+	double dt = (double)(now_ns() - t0) / NS;
+	vm_metrics.tick_seconds_sum += dt;
+	if (dt > vm_metrics.tick_seconds_max)
+		vm_metrics.tick_seconds_max = dt;
+	if (srv.stopping && (srv.conns == NULL || t0 > srv.stop_deadline_ns))
+		stop_loop();
+}
+
+static void begin_shutdown(void)
+{
+	if (srv.stopping)
+		return;
+	srv.stopping = true;
+	srv.stop_deadline_ns = now_ns() + SHUTDOWN_GRACE_NS;
+	vm_notify_stopping(srv.notify);
+	fprintf(stderr, "visemed: stopping\n");
+	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (c->closing)
+			continue;
+		lws_close_reason(c->wsi, LWS_CLOSE_STATUS_GOINGAWAY, (unsigned char *)"shutdown", 8);
+		c->closing = true;
+		lws_callback_on_writable(c->wsi);
+	}
+}
+
+static void on_signal(void)
+{
+	struct signalfd_siginfo si;
+	while (read(srv.signal_fd, &si, sizeof si) == sizeof si) {
+		if (si.ssi_signo == SIGHUP)
+			reload();
+		else
+			begin_shutdown();
+	}
+}
+
+/* ---- the lws callback ---- */
+
+static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in,
+		    size_t len)
+{
+	struct conn *c = user;
+	switch (reason) {
+	case LWS_CALLBACK_ESTABLISHED:
+		on_established(c, wsi);
+		break;
+	case LWS_CALLBACK_RECEIVE:
+		on_receive(c, in, len);
+		break;
+	case LWS_CALLBACK_SERVER_WRITEABLE:
+		return conn_writable(c);
+	case LWS_CALLBACK_WS_PEER_INITIATED_CLOSE:
+		c->closing = true; /* nothing more may follow its close */
+		break;
+	case LWS_CALLBACK_CLOSED:
+		conn_destroy(c);
+		break;
+	case LWS_CALLBACK_HTTP:
+		return http_request(c, wsi, in ? (const char *)in : "/");
+	case LWS_CALLBACK_HTTP_WRITEABLE:
+		return http_writable(c, wsi);
+	case LWS_CALLBACK_CLOSED_HTTP:
+		if (c && c->is_http) {
+			free(c->http_body);
+			c->http_body = NULL;
+		}
+		break;
+	case LWS_CALLBACK_RAW_RX_FILE: {
+		int fd = lws_get_socket_fd(wsi);
+		if (fd == srv.timer_fd)
+			on_tick();
+		else if (fd == srv.signal_fd)
+			on_signal();
+		break;
+	}
+	case LWS_CALLBACK_EVENT_WAIT_CANCELLED:
+		break;
+	default:
+		break;
+	}
+	return 0;
+}
+
+static const struct lws_protocols protocols[] = {
+	/* First: WebSocket connections without a subprotocol and HTTP land
+	 * here; clients asking for visemed.v1 too. */
+	{"visemed.v1", callback, sizeof(struct conn), 4096, 0, NULL, 0},
+	{"visemed-raw", callback, 0, 0, 0, NULL, 0},
+	{NULL, NULL, 0, 0, 0, NULL, 0},
+};
+
+/* ---- set-up ---- */
+
+static int load_model(struct vm_model **out, const struct vm_server_config *c)
+{
+	char why[320];
+	int e = c->model_path[0] ? vm_model_load(c->model_path, out, why, sizeof why)
+				 : vm_model_default(out, why, sizeof why);
+	if (e < 0)
+		fprintf(stderr, "visemed serve: %s\n", why);
+	return e;
+}
+
+static void reload(void)
+{
+	struct vm_server_config c;
+	vm_server_config_init(&c);
+	char why[320];
+	if (srv.config_path && vm_server_config_load(srv.config_path, &c, why, sizeof why) < 0) {
+		fprintf(stderr, "visemed: reload failed, keeping the running settings: %s\n", why);
+		return;
+	}
+	if (srv.overrides)
+		srv.overrides(&c, srv.overrides_arg);
+	struct vm_model *m = NULL;
+	if (load_model(&m, &c) < 0) {
+		fprintf(stderr, "visemed: reload failed, keeping the running settings\n");
+		return;
+	}
+	/* What cannot change without a restart. */
+	if (strcmp(c.address, srv.cfg.address) || c.port != srv.cfg.port)
+		fprintf(stderr, "visemed: reload: the listen address and port need a restart\n");
+	if (c.capture.enabled != srv.cfg.capture.enabled ||
+	    strcmp(c.capture.device, srv.cfg.capture.device) ||
+	    c.capture.sample_rate != srv.cfg.capture.sample_rate)
+		fprintf(stderr, "visemed: reload: capture settings need a restart\n");
+	if (c.fps != srv.cfg.fps) {
+		fprintf(stderr, "visemed: reload: fps needs a restart\n");
+		c.fps = srv.cfg.fps;
+	}
+	if (c.max_clients_per_session != srv.cfg.max_clients_per_session)
+		fprintf(stderr, "visemed: reload: max_clients_per_session applies to new sessions\n");
+	/* The array never shrinks: sessions above a lowered limit stay until
+	 * they expire, and the capture session has a place of its own. */
+	if (c.max_sessions + 1 > srv.sessions_cap) {
+		struct vm_session **grown =
+			realloc(srv.sessions, (c.max_sessions + 1) * sizeof *srv.sessions);
+		if (!grown) {
+			fprintf(stderr, "visemed: reload failed (out of memory), keeping the running "
+					"settings\n");
+			vm_model_unref(m);
+			return;
+		}
+		srv.sessions = grown;
+		srv.sessions_cap = c.max_sessions + 1;
+	}
+	struct vm_model *old = srv.model;
+	srv.model = m;
+	snprintf(c.address, sizeof c.address, "%s", srv.cfg.address);
+	c.port = srv.cfg.port;
+	c.capture = srv.cfg.capture;
+	srv.cfg = c;
+	struct vm_session_config sc = session_config();
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		vm_session_set_config(srv.sessions[i], &sc);
+	vm_model_unref(old); /* utterances running on it hold references of their own */
+	fprintf(stderr, "visemed: reloaded: limits and log now; the model and lookahead "
+			"from each session's next utterance\n");
+}
+
+static int adopt(int fd)
+{
+	lws_sock_file_fd_type u = {.filefd = fd};
+	return lws_adopt_descriptor_vhost(srv.vh, LWS_ADOPT_RAW_FILE_DESC, u, "visemed-raw", NULL)
+		       ? 0
+		       : -1;
+}
+
+static int start_clock(void)
+{
+	srv.timer_fd = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
+	if (srv.timer_fd < 0)
+		return -1;
+	long period = (long)llround(1e9 / (srv.cfg.fps * 4.0));
+	int64_t first = now_ns() + period; /* ticking before we say we are ready */
+	struct itimerspec its = {
+		.it_interval = {.tv_sec = 0, .tv_nsec = period},
+		.it_value = {.tv_sec = first / NS, .tv_nsec = first % NS},
+	};
+	if (timerfd_settime(srv.timer_fd, TFD_TIMER_ABSTIME, &its, NULL) < 0)
+		return -1;
+	srv.tick_period_ns = period;
+	srv.tick_next_ns = first;
+	return adopt(srv.timer_fd);
+}
+
+static int start_signals(void)
+{
+	sigset_t set;
+	sigemptyset(&set);
+	sigaddset(&set, SIGTERM);
+	sigaddset(&set, SIGINT);
+	sigaddset(&set, SIGHUP);
+	srv.signal_fd = signalfd(-1, &set, SFD_NONBLOCK | SFD_CLOEXEC);
+	if (srv.signal_fd < 0)
+		return -1;
+	return adopt(srv.signal_fd);
+}
+
+static void write_port_file(void)
+{
+	if (!srv.cfg.port_file[0])
+		return;
+	int port = lws_get_vhost_listen_port(srv.vh);
+	FILE *f = fopen(srv.cfg.port_file, "w");
+	if (f) {
+		fprintf(f, "%d\n", port);
+		fclose(f);
+	}
+}
+
+static void lws_log_line(int level, const char *line)
+{
+	(void)level;
+	fprintf(stderr, "visemed: lws: %s", line);
+}
+
+/* libwebsockets on a libev loop of ours (epoll: the cost of a pass does not
+ * grow with the number of connections) when the event-lib plugin loads and
+ * VISEMED_EVENT_LOOP is not "poll"; else its own poll() loop. */
+static void create_context(struct lws_context_creation_info *info)
+{
+#ifdef VM_HAVE_LIBEV
+	const char *want = getenv("VISEMED_EVENT_LOOP");
+	struct ev_loop *loop = want && !strcmp(want, "poll") ? NULL
+				: ev_loop_new(EVFLAG_AUTO | EVFLAG_NOSIGMASK);
+	if (loop) {
+		static void *foreign[1];
+		foreign[0] = loop;
+		info->options |= LWS_SERVER_OPTION_LIBEV;
+		info->foreign_loops = foreign;
+		srv.ctx = lws_create_context(info);
+		if (srv.ctx) {
+			srv.ev = loop;
+			return;
+		}
+		ev_loop_destroy(loop);
+		info->options &= ~(uint64_t)LWS_SERVER_OPTION_LIBEV;
+		info->foreign_loops = NULL;
+		fprintf(stderr, "visemed: starting on libev (epoll) failed (no "
+				"libwebsockets-evlib-ev, or the address); trying poll()\n");
+	}
+#endif
+	srv.ctx = lws_create_context(info);
+}
+
+/* The tick's frames in batches on io_uring when the build and the kernel
+ * have it and VISEMED_IO_URING is not "0"; else one lws_write() each. */
+static void start_batching(void)
+{
+	const char *want = getenv("VISEMED_IO_URING");
+	if (want && !strcmp(want, "0"))
+		return;
+	char why[128];
+	srv.sendq = vm_sendq_new(SENDQ_BATCH, frame_sent, NULL, why, sizeof why);
+	if (!srv.sendq)
+		fprintf(stderr, "visemed: frames are written one system call each (%s)\n", why);
+}
+
+int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
+		  void (*overrides)(struct vm_server_config *c, void *arg), void *arg)
+{
+	memset(&srv, 0, sizeof srv);
+	srv.cfg = *cfg;
+	srv.config_path = config_path;
+	srv.overrides = overrides;
+	srv.overrides_arg = arg;
+	srv.timer_fd = srv.signal_fd = -1;
+	int rc = 1;
+
+	/* Signals go to the signalfd only; block them before any thread
+	 * (PortAudio's) exists so that it inherits the mask. */
+	sigset_t set;
+	sigemptyset(&set);
+	sigaddset(&set, SIGTERM);
+	sigaddset(&set, SIGINT);
+	sigaddset(&set, SIGHUP);
+	pthread_sigmask(SIG_BLOCK, &set, NULL);
+	signal(SIGPIPE, SIG_IGN);
+
+	if (load_model(&srv.model, cfg) < 0)
+		return 1;
+	srv.sessions_cap = cfg->max_sessions + 1;
+	srv.sessions = calloc(srv.sessions_cap, sizeof *srv.sessions);
+	if (!srv.sessions) {
+		fprintf(stderr, "visemed serve: out of memory\n");
+		goto out;
+	}
+	lws_set_log_level(LLL_ERR | LLL_WARN, lws_log_line);
+	struct lws_context_creation_info info;
+	memset(&info, 0, sizeof info);
+	info.port = cfg->port;
+	info.iface = cfg->address;
+	info.protocols = protocols;
+	info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_VALIDATE_UTF8;
+	info.fd_limit_per_thread = 0;
+	info.timeout_secs = 10;
+	create_context(&info);
+	if (!srv.ctx) {
+		fprintf(stderr, "visemed serve: cannot listen on %s:%d (in use, or not an address "
+				"of this machine?)\n",
+			cfg->address, cfg->port);
+		goto out;
+	}
+	srv.vh = lws_get_vhost_by_name(srv.ctx, "default");
+	if (!srv.vh || start_clock() < 0 || start_signals() < 0) {
+		fprintf(stderr, "visemed serve: cannot set up the clock or signals: %s\n",
+			strerror(errno));
+		goto out;
+	}
+#ifdef VM_HAVE_PORTAUDIO
+	if (cfg->capture.enabled) {
+		char why[256];
+		srv.capture_session = open_session(cfg->capture.session);
+		srv.capture_buf = malloc(CAPTURE_CHUNK * sizeof(float));
+		srv.capture = vm_capture_new(cfg->capture.device, cfg->capture.sample_rate,
+					     cfg->capture.retry_s, why, sizeof why);
+		if (!srv.capture || !srv.capture_session || !srv.capture_buf) {
+			fprintf(stderr, "visemed serve: capture: %s\n",
+				srv.capture ? "out of memory" : why);
+			goto out;
+		}
+		vm_session_start_local(srv.capture_session, cfg->capture.sample_rate, now_ns());
+		vm_metrics.capture_up = 0;
+	}
+#else
+	if (cfg->capture.enabled) {
+		fprintf(stderr, "visemed serve: this build has no PortAudio; capture unavailable\n");
+		goto out;
+	}
+#endif
+	start_batching();
+	write_port_file();
+	fprintf(stderr, "visemed: serving on %s:%d (WebSocket /v1/sessions/{id}, /healthz, "
+			"/metrics)\n",
+		cfg->address, lws_get_vhost_listen_port(srv.vh));
+	srv.notify = vm_notify_new();
+	vm_notify_ready(srv.notify);
+
+#ifdef VM_HAVE_LIBEV
+	if (srv.ev)
+		ev_run(srv.ev, 0); /* until stop_loop() */
+	else
+#endif
+		while (!srv.stopping || (srv.conns && now_ns() < srv.stop_deadline_ns))
+			if (lws_service(srv.ctx, 0) < 0)
+				break;
+	rc = 0;
+out:
+	if (srv.ctx)
+		lws_context_destroy(srv.ctx);
+	vm_sendq_free(srv.sendq);
+#ifdef VM_HAVE_LIBEV
+	if (srv.ev)
+		ev_loop_destroy(srv.ev);
+#endif
+#ifdef VM_HAVE_PORTAUDIO
+	vm_capture_free(srv.capture);
+	free(srv.capture_buf);
+#endif
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		vm_session_free(srv.sessions[i]);
+	free(srv.sessions);
+	vm_model_unref(srv.model);
+	if (srv.timer_fd >= 0)
+		close(srv.timer_fd);
+	if (srv.signal_fd >= 0)
+		close(srv.signal_fd);
+	vm_notify_free(srv.notify);
+	if (rc == 0)
+		fprintf(stderr, "visemed: stopped\n");
+	return rc;
+}

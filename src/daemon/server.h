@@ -1,0 +1,47 @@
+/* visemed — the daemon: WebSocket sessions, HTTP health and metrics, 60 Hz
+ * pacing, capture, signals.  The only part of visemed that talks to
+ * libwebsockets. */
+#ifndef VISEMED_SERVER_H
+#define VISEMED_SERVER_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+struct vm_server_config {
+	char address[64]; /* listen address; default 127.0.0.1 */
+	int port;         /* default 7681; 0 = any free port */
+	char model_path[1024]; /* empty: the built-in model */
+	double fps;            /* 60 */
+	double lookahead_s;    /* 0.12 */
+	size_t max_sessions;            /* 2000 */
+	size_t max_clients_per_session; /* 8 */
+	size_t max_message_bytes;       /* 1 MiB */
+	size_t max_phonemes;            /* queued per session, 256 */
+	double session_idle_timeout_s;  /* 30 */
+	double client_max_lag_s;        /* 2 */
+	int log_lines_per_s;            /* per session, 5 */
+	struct {
+		bool enabled;
+		char device[256]; /* empty: the default input */
+		char session[65]; /* "mic" */
+		double sample_rate; /* 16000 */
+		double retry_s;     /* 2 */
+	} capture;
+	char port_file[1024]; /* if set, the bound port is written there */
+};
+
+void vm_server_config_init(struct vm_server_config *c);
+
+/* Reads a daemon configuration (config/visemed.json documents every key)
+ * over the values already in *c.  Returns 0, or a negative errno with a
+ * reason that names the file and key. */
+int vm_server_config_load(const char *path, struct vm_server_config *c, char *why,
+			  size_t why_len);
+
+/* Runs until SIGTERM or SIGINT.  `config_path` (may be NULL) is re-read on
+ * SIGHUP, with `overrides` applied again on top (command-line options).
+ * Returns the process exit status. */
+int vm_server_run(const struct vm_server_config *c, const char *config_path,
+		  void (*overrides)(struct vm_server_config *c, void *arg), void *arg);
+
+#endif

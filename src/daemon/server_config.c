@@ -1,0 +1,88 @@
+/* visemed — the daemon's settings from JSON (config/visemed.json documents
+ * every key; every error names it). */
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "jsonc.h"
+#include "server.h"
+
+void vm_server_config_init(struct vm_server_config *c)
+{
+	memset(c, 0, sizeof *c);
+	snprintf(c->address, sizeof c->address, "127.0.0.1");
+	c->port = 7681;
+	c->fps = 60;
+	c->lookahead_s = 0.12;
+	c->max_sessions = 2000;
+	c->max_clients_per_session = 8;
+	c->max_message_bytes = 1 << 20;
+	c->max_phonemes = 256;
+	c->session_idle_timeout_s = 30;
+	c->client_max_lag_s = 2;
+	c->log_lines_per_s = 5;
+	snprintf(c->capture.session, sizeof c->capture.session, "mic");
+	c->capture.sample_rate = 16000;
+	c->capture.retry_s = 2;
+}
+
+int vm_server_config_load(const char *path, struct vm_server_config *sc, char *why,
+			  size_t why_len)
+{
+	size_t len;
+	char inner[256], *text;
+	int e = vm_jsonc_read_file(path, &text, &len, why, why_len);
+	if (e < 0)
+		return e;
+	cJSON *root;
+	e = vm_jsonc_parse(text, len, &root, inner, sizeof inner);
+	free(text);
+	if (e < 0) {
+		snprintf(why, why_len, "%s: %s", path, inner);
+		return e;
+	}
+	struct vm_jsonc_ctx c = {.why = inner, .why_len = sizeof inner};
+	if (!cJSON_IsObject(root))
+		vm_jsonc_fail(&c, "want a JSON object");
+	const cJSON *l = cJSON_GetObjectItemCaseSensitive(root, "listen");
+	vm_jsonc_string(&c, l, "address", "listen", sc->address, sizeof sc->address);
+	sc->port = (int)vm_jsonc_number(&c, l, "port", "listen", 0, 65535, sc->port);
+	vm_jsonc_string(&c, root, "model", "", sc->model_path, sizeof sc->model_path);
+	sc->fps = vm_jsonc_number(&c, root, "fps", "", 1, 240, sc->fps);
+	sc->lookahead_s = vm_jsonc_number(&c, root, "lookahead_ms", "", 0, 2000, sc->lookahead_s * 1e3) / 1e3;
+	const cJSON *lim = cJSON_GetObjectItemCaseSensitive(root, "limits");
+	sc->max_sessions = (size_t)vm_jsonc_number(&c, lim, "max_sessions", "limits", 1, 1e6,
+					  (double)sc->max_sessions);
+	sc->max_clients_per_session = (size_t)vm_jsonc_number(&c, lim, "max_clients_per_session", "limits",
+						     1, 1024, (double)sc->max_clients_per_session);
+	sc->max_message_bytes = (size_t)vm_jsonc_number(&c, lim, "max_message_bytes", "limits", 1024,
+					       64 << 20, (double)sc->max_message_bytes);
+	sc->max_phonemes = (size_t)vm_jsonc_number(&c, lim, "max_phonemes_queued", "limits", 8, 65536,
+					  (double)sc->max_phonemes);
+	sc->session_idle_timeout_s = vm_jsonc_number(&c, lim, "session_idle_timeout_s", "limits", 0.1,
+					    86400, sc->session_idle_timeout_s);
+	sc->client_max_lag_s = vm_jsonc_number(&c, lim, "client_max_lag_s", "limits", 0.05, 3600,
+				      sc->client_max_lag_s);
+	const cJSON *lg = cJSON_GetObjectItemCaseSensitive(root, "log");
+	sc->log_lines_per_s = (int)vm_jsonc_number(&c, lg, "lines_per_session_per_s", "log", 0, 1000,
+					  sc->log_lines_per_s);
+	const cJSON *cap = cJSON_GetObjectItemCaseSensitive(root, "capture");
+	const cJSON *en = cJSON_GetObjectItemCaseSensitive(cap, "enabled");
+	if (en && !cJSON_IsBool(en))
+		vm_jsonc_fail(&c, "capture.enabled: want true or false");
+	else if (en)
+		sc->capture.enabled = cJSON_IsTrue(en);
+	vm_jsonc_string(&c, cap, "device", "capture", sc->capture.device, sizeof sc->capture.device);
+	vm_jsonc_string(&c, cap, "session", "capture", sc->capture.session,
+		     sizeof sc->capture.session);
+	sc->capture.sample_rate = vm_jsonc_number(&c, cap, "sample_rate", "capture", 8000, 48000,
+					 sc->capture.sample_rate);
+	sc->capture.retry_s = vm_jsonc_number(&c, cap, "retry_s", "capture", 0.1, 3600, sc->capture.retry_s);
+	cJSON_Delete(root);
+	if (c.failed) {
+		snprintf(why, why_len, "%s: %s", path, inner);
+		return -EINVAL;
+	}
+	return 0;
+}

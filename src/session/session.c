@@ -1,0 +1,835 @@
+/* visemed — a session of the daemon (see session.h and docs/PROTOCOL.md).
+ *
+ * An utterance runs from `start` to `ended`:
+ *   IDLE --start--> RUNNING --end / idle / producer gone--> ENDING --last frame--> IDLE
+ * Frames are produced by the pacing tick (realtime) or as soon as the data
+ * and the consumers allow (asap).  Audio of an asap utterance is analysed as
+ * it arrives; audio of a realtime one is kept as received in a small pending
+ * buffer and analysed from the tick (just before a frame that needs it, or
+ * after the tick's frames are out), so that receiving never delays the
+ * clock.  A message that does not fit the pending buffer is analysed at once.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+
+#include <cjson/cJSON.h>
+
+#include "metrics.h"
+#include "session.h"
+#include "visemed/encode.h"
+#include "visemed/pipeline.h"
+
+#define NS 1000000000LL
+#define MAX_ITEM_ERRORS 8
+#define CONTROL_MAX 1024
+#define CONV_SAMPLES 1024
+/* Realtime audio received and not yet analysed, in bytes; the producer is
+ * paused while less than PENDING_ROOM is free (one receive of the server). */
+#define PENDING_BYTES 16384
+#define PENDING_ROOM 4096
+
+enum state { IDLE, RUNNING, ENDING };
+enum encoding { S16LE, F32LE };
+
+struct consumer {
+	void *conn;
+	bool frames;
+};
+
+struct vm_session {
+	char id[65];
+	struct vm_session_config cfg;
+	struct consumer *cons;
+	size_t n_cons;
+	void *producer;
+	bool local;             /* fed by the capture device, not a connection */
+	int64_t empty_since_ns; /* when the last connection left; 0 = attached */
+
+	/* the utterance */
+	enum state state;
+	struct vm_pipeline *p; /* made at the first start, restarted at each */
+	double rate;
+	enum encoding enc;
+	double lookahead;
+	bool asap;
+	uint64_t samples;
+	bool have_t0;
+	int64_t t0_ns;
+	uint64_t next_k, frames;
+	int64_t last_input_ns;
+	const char *end_reason; /* why the audio ended: for `ended` */
+
+	uint8_t carry[4];
+	size_t carry_len;
+	bool audio_refused; /* the current binary message was refused */
+	union {
+		int16_t s16[CONV_SAMPLES];
+		float f32[CONV_SAMPLES];
+	} conv; /* aligned copies of received samples */
+	uint8_t *pending;   /* PENDING_BYTES of samples as received */
+	size_t pending_len; /* bytes */
+	void *paused;       /* the producer, while it is paused */
+
+	int64_t now_ns; /* the time the call being handled was given, for the log */
+
+	/* log rate limit */
+	int64_t log_window_ns;
+	int log_count;
+};
+
+static void slog(struct vm_session *s, int64_t now, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+static void slog(struct vm_session *s, int64_t now, const char *fmt, ...)
+{
+	if (now - s->log_window_ns >= NS) {
+		s->log_window_ns = now;
+		s->log_count = 0;
+	}
+	if (s->log_count++ >= s->cfg.log_lines_per_s) {
+		vm_metrics.log_suppressed++;
+		return;
+	}
+	char line[512];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(line, sizeof line, fmt, ap);
+	va_end(ap);
+	fprintf(stderr, "visemed: session %s: %s\n", s->id, line);
+}
+
+static void send_control(struct vm_session *s, void *conn, const char *msg, size_t len)
+{
+	s->cfg.ops->send(conn, msg, len, VM_SEND_CONTROL);
+}
+
+static void broadcast(struct vm_session *s, const char *msg, size_t len)
+{
+	for (size_t i = 0; i < s->n_cons; i++)
+		send_control(s, s->cons[i].conn, msg, len);
+}
+
+/* Sends an error; `counted` says whether it refuses something new (a
+ * summary of refusals already counted is not). */
+static void send_error(struct vm_session *s, void *conn, enum vm_error_code e, const char *message,
+		       bool counted)
+{
+	char buf[512];
+	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
+	if (counted)
+		vm_metrics.rejected[e]++;
+	slog(s, s->now_ns, "%s: %s", vm_error_code_name(e), message);
+	send_control(s, conn, buf, n);
+	if (vm_error_code_fatal(e))
+		s->cfg.ops->close(conn);
+}
+
+void vm_session_error(struct vm_session *s, void *conn, enum vm_error_code e, const char *message)
+{
+	send_error(s, conn, e, message, true);
+}
+
+static void errorf(struct vm_session *s, void *conn, enum vm_error_code e, const char *fmt, ...)
+	__attribute__((format(printf, 4, 5)));
+static void errorf(struct vm_session *s, void *conn, enum vm_error_code e, const char *fmt, ...)
+{
+	char msg[300];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	va_end(ap);
+	vm_session_error(s, conn, e, msg);
+}
+
+int vm_session_new(const char *id, const struct vm_session_config *c, struct vm_session **out)
+{
+	struct vm_session *s = calloc(1, sizeof *s);
+	if (!s)
+		return -ENOMEM;
+	snprintf(s->id, sizeof s->id, "%s", id);
+	s->cfg = *c;
+	s->cons = calloc(c->max_clients ? c->max_clients : 1, sizeof *s->cons);
+	s->pending = malloc(PENDING_BYTES);
+	if (!s->cons || !s->pending) {
+		vm_session_free(s);
+		return -ENOMEM;
+	}
+	*out = s;
+	return 0;
+}
+
+void vm_session_free(struct vm_session *s)
+{
+	if (!s)
+		return;
+	vm_pipeline_free(s->p);
+	free(s->cons);
+	free(s->pending);
+	free(s);
+}
+
+const char *vm_session_id(const struct vm_session *s)
+{
+	return s->id;
+}
+
+void vm_session_set_config(struct vm_session *s, const struct vm_session_config *c)
+{
+	/* max_clients is fixed at creation (the consumer array) */
+	size_t keep = s->cfg.max_clients;
+	s->cfg = *c;
+	s->cfg.max_clients = keep;
+}
+
+size_t vm_session_clients(const struct vm_session *s)
+{
+	return s->n_cons;
+}
+
+static void send_ready(struct vm_session *s, void *conn)
+{
+	char buf[CONTROL_MAX];
+	int n = vm_pipeline_ready_json(s->p, s->id, s->asap ? "asap" : "realtime", buf, sizeof buf);
+	if (n > 0)
+		send_control(s, conn, buf, (size_t)n);
+}
+
+static void set_paused(struct vm_session *s, void *conn);
+
+static double duration_s(const struct vm_session *s)
+{
+	return (double)s->samples / s->rate;
+}
+
+static void finish_utterance(struct vm_session *s, const char *reason)
+{
+	char buf[256];
+	int n = vm_encode_ended(buf, sizeof buf, s->frames, duration_s(s), reason);
+	if (n > 0)
+		broadcast(s, buf, (size_t)n);
+	set_paused(s, NULL);
+	s->pending_len = 0;
+	s->state = IDLE;
+	s->producer = NULL;
+	s->have_t0 = false;
+}
+
+/* Stops taking audio: the rest of the frames follow, then `ended`. */
+static void end_audio(struct vm_session *s, const char *reason)
+{
+	vm_session_analyse(s);
+	if (s->state != RUNNING)
+		return;
+	vm_pipeline_finish(s->p);
+	s->state = ENDING;
+	s->end_reason = reason;
+	if (s->samples == 0)
+		finish_utterance(s, reason);
+}
+
+static void produce(struct vm_session *s, uint64_t k)
+{
+	const char *msg;
+	int len = vm_pipeline_frame_json(s->p, k, &msg, NULL);
+	if (len < 0)
+		return;
+	for (size_t i = 0; i < s->n_cons; i++) {
+		if (!s->cons[i].frames)
+			continue;
+		s->cfg.ops->send(s->cons[i].conn, msg, (size_t)len,
+				 s->asap ? VM_SEND_FRAME : VM_SEND_FRAME_NOW);
+		vm_metrics.frames_sent++;
+	}
+	s->frames++;
+}
+
+static bool complete(const struct vm_session *s)
+{
+	return s->state == ENDING && (double)s->next_k / s->cfg.fps >= duration_s(s);
+}
+
+/* asap: the next frame as soon as its audio is in and every consumer took
+ * the previous one. */
+static void pump(struct vm_session *s)
+{
+	while (s->state != IDLE && s->asap) {
+		if (complete(s)) {
+			finish_utterance(s, s->end_reason);
+			return;
+		}
+		for (size_t i = 0; i < s->n_cons; i++)
+			if (s->cons[i].frames && s->cfg.ops->frame_pending(s->cons[i].conn))
+				return;
+		double t = (double)s->next_k / s->cfg.fps;
+		if (s->state == RUNNING && duration_s(s) < t + s->lookahead)
+			return;
+		produce(s, s->next_k++);
+	}
+}
+
+int vm_session_tick(struct vm_session *s, int64_t now)
+{
+	return vm_session_tick_ex(s, now, true);
+}
+
+int vm_session_tick_ex(struct vm_session *s, int64_t now, bool analyse_first)
+{
+	if (s->state == IDLE)
+		return 0;
+	s->now_ns = now;
+	if (s->state == RUNNING && !s->local && s->cfg.idle_timeout_s > 0 &&
+	    now - s->last_input_ns > (int64_t)(s->cfg.idle_timeout_s * NS)) {
+		slog(s, now, "the producer sent nothing for %g s; utterance ended",
+		     s->cfg.idle_timeout_s);
+		end_audio(s, "idle");
+		if (s->state == IDLE)
+			return 0;
+	}
+	if (s->asap) {
+		pump(s);
+		return 0;
+	}
+	if (!s->have_t0) {
+		if (s->state == ENDING)
+			finish_utterance(s, s->end_reason);
+		return 0;
+	}
+	/* frame k is due at t0 + lookahead + k / fps */
+	double since = (double)(now - s->t0_ns) / NS - s->lookahead;
+	if (since < 0.0)
+		return 0;
+	uint64_t due = (uint64_t)floor(since * s->cfg.fps + 1e-9);
+	if (due < s->next_k)
+		return 0;
+	if (due > s->next_k) { /* missed ticks: skip, never burst */
+		vm_metrics.frames_skipped += due - s->next_k;
+		s->next_k = due;
+	}
+	if (complete(s)) {
+		finish_utterance(s, s->end_reason);
+		return 0;
+	}
+	if (analyse_first)
+		vm_session_analyse(s); /* everything received counts for this frame */
+	produce(s, s->next_k++);
+	if (complete(s))
+		finish_utterance(s, s->end_reason);
+	return 1;
+}
+
+void vm_session_writable(struct vm_session *s, void *conn)
+{
+	(void)conn;
+	if (s->asap)
+		pump(s);
+}
+
+bool vm_session_expired(const struct vm_session *s, int64_t now)
+{
+	return !s->local && s->n_cons == 0 && s->empty_since_ns &&
+	       now - s->empty_since_ns >= (int64_t)(s->cfg.idle_timeout_s * NS);
+}
+
+int vm_session_attach(struct vm_session *s, void *conn, int64_t now)
+{
+	s->now_ns = now;
+	if (s->n_cons >= s->cfg.max_clients) {
+		errorf(s, conn, VM_ERR_TOO_MANY_CLIENTS, "session %s already has %zu clients", s->id,
+		       s->n_cons);
+		return -ENOSPC;
+	}
+	s->cons[s->n_cons++] = (struct consumer){.conn = conn, .frames = true};
+	s->empty_since_ns = 0;
+	if (s->state != IDLE)
+		send_ready(s, conn);
+	return 0;
+}
+
+void vm_session_detach(struct vm_session *s, void *conn, int64_t now)
+{
+	s->now_ns = now;
+	for (size_t i = 0; i < s->n_cons; i++) {
+		if (s->cons[i].conn != conn)
+			continue;
+		s->cons[i] = s->cons[--s->n_cons];
+		break;
+	}
+	if (s->paused == conn)
+		s->paused = NULL; /* it is gone: nothing to resume */
+	if (s->producer == conn) {
+		s->producer = NULL;
+		if (s->state == RUNNING)
+			end_audio(s, "producer_left");
+	}
+	if (s->n_cons == 0) {
+		s->empty_since_ns = now ? now : 1;
+		if (s->state != IDLE && !s->local)
+			finish_utterance(s, "producer_left");
+	}
+}
+
+/* ---- messages ---- */
+
+static bool is_producer(struct vm_session *s, void *conn, const char *what)
+{
+	if (s->state == IDLE) {
+		errorf(s, conn, VM_ERR_NOT_STARTED, "%s before start", what);
+		return false;
+	}
+	/* A capture session takes phonemes and emotions from any client. */
+	bool annotation = !strcmp(what, "phonemes") || !strcmp(what, "emotion");
+	if (s->producer != conn && !(s->local && annotation)) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "%s from a connection that is not the producer",
+		       what);
+		return false;
+	}
+	if (s->state == ENDING) {
+		errorf(s, conn, VM_ERR_NOT_STARTED, "%s after end", what);
+		return false;
+	}
+	return true;
+}
+
+static bool field_number(struct vm_session *s, void *conn, const cJSON *o, const char *key,
+			 double lo, double hi, double *out)
+{
+	const cJSON *j = cJSON_GetObjectItemCaseSensitive(o, key);
+	if (!j)
+		return true;
+	if (!cJSON_IsNumber(j) || !(j->valuedouble >= lo && j->valuedouble <= hi)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: %s must be a number from %g to %g", key, lo,
+		       hi);
+		return false;
+	}
+	*out = j->valuedouble;
+	return true;
+}
+
+static const char *field_string(struct vm_session *s, void *conn, const cJSON *o,
+				const char *msg, const char *key, bool *ok)
+{
+	const cJSON *j = cJSON_GetObjectItemCaseSensitive(o, key);
+	if (!j)
+		return NULL;
+	if (!cJSON_IsString(j)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "%s: %s must be a string", msg, key);
+		*ok = false;
+		return NULL;
+	}
+	return j->valuestring;
+}
+
+static int begin_utterance(struct vm_session *s, void *producer, double rate, enum encoding enc,
+			   double lookahead_s, int emo, int profile, bool asap, int64_t now);
+static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples);
+
+static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
+{
+	if (s->local) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "start: session %s is fed by the capture device",
+		       s->id);
+		return;
+	}
+	if (s->state != IDLE && s->producer && s->producer != conn) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER,
+		       "start: session %s already has a producer", s->id);
+		return;
+	}
+	const struct vm_model *m = s->cfg.model;
+	double rate = -1, channels = 1, lookahead_ms = s->cfg.lookahead_s * 1e3;
+	const cJSON *jr = cJSON_GetObjectItemCaseSensitive(o, "sample_rate");
+	if (!cJSON_IsNumber(jr)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: sample_rate (Hz) is required");
+		return;
+	}
+	rate = jr->valuedouble;
+	if (!(rate >= 8000 && rate <= 48000) || rate != floor(rate)) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED,
+		       "start: sample_rate %g Hz is not supported (8000-48000)", rate);
+		return;
+	}
+	bool ok = true;
+	const char *enc = field_string(s, conn, o, "start", "encoding", &ok);
+	if (!ok)
+		return;
+	if (!enc || (strcmp(enc, "s16le") && strcmp(enc, "f32le"))) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: encoding must be \"s16le\" or \"f32le\"");
+		return;
+	}
+	if (!field_number(s, conn, o, "channels", 0, 64, &channels))
+		return;
+	if (channels != 1) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: only mono audio (channels 1)");
+		return;
+	}
+	if (!field_number(s, conn, o, "lookahead_ms", 0, 2000, &lookahead_ms))
+		return;
+	const char *voice = field_string(s, conn, o, "start", "voice", &ok);
+	const char *emotion = field_string(s, conn, o, "start", "emotion", &ok);
+	const char *pacing = field_string(s, conn, o, "start", "pacing", &ok);
+	const char *output = field_string(s, conn, o, "start", "output", &ok);
+	if (!ok)
+		return;
+	int profile = m->default_profile, emo = m->default_emotion;
+	if (voice && vm_model_profile(m, voice, &profile) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: no voice profile '%.40s' (auto, male, "
+						  "female, ...)", voice);
+		return;
+	}
+	if (emotion && (emo = vm_model_emotion(m, emotion)) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: no emotion '%.40s'", emotion);
+		return;
+	}
+	if (pacing && strcmp(pacing, "realtime") && strcmp(pacing, "asap")) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: pacing must be \"realtime\" or \"asap\"");
+		return;
+	}
+	if (output && strcmp(output, "visemes")) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: output '%.40s' is not supported "
+						    "(visemes)", output);
+		return;
+	}
+	const cJSON *jframes = cJSON_GetObjectItemCaseSensitive(o, "frames");
+	if (jframes && !cJSON_IsBool(jframes)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: frames must be true or false");
+		return;
+	}
+
+	if (s->state != IDLE) /* the producer starts over */
+		finish_utterance(s, "restart");
+	const cJSON *jf = cJSON_GetObjectItemCaseSensitive(o, "frames");
+	if (begin_utterance(s, conn, rate, strcmp(enc, "s16le") ? F32LE : S16LE, lookahead_ms / 1e3,
+			    emo, profile, pacing && !strcmp(pacing, "asap"), now) < 0) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: out of memory");
+		return;
+	}
+	/* every connection receives frames, but a producer that declines */
+	for (size_t i = 0; i < s->n_cons; i++)
+		s->cons[i].frames = s->cons[i].conn != conn || !(jf && cJSON_IsFalse(jf));
+	for (size_t i = 0; i < s->n_cons; i++)
+		send_ready(s, s->cons[i].conn);
+}
+
+static int begin_utterance(struct vm_session *s, void *producer, double rate, enum encoding enc,
+			   double lookahead_s, int emo, int profile, bool asap, int64_t now)
+{
+	struct vm_pipeline_config pc;
+	vm_pipeline_config_init(&pc, s->cfg.model, rate);
+	pc.fps = s->cfg.fps;
+	pc.lookahead_s = lookahead_s;
+	pc.emotion = emo;
+	pc.profile = profile;
+	pc.max_events = s->cfg.max_events;
+	char why[200];
+	int r = s->p ? vm_pipeline_restart(s->p, &pc, why, sizeof why)
+		     : vm_pipeline_new(&pc, &s->p, why, sizeof why);
+	if (r < 0)
+		return r;
+	s->rate = rate;
+	s->enc = enc;
+	s->lookahead = lookahead_s;
+	s->asap = asap;
+	s->samples = 0;
+	s->pending_len = 0;
+	s->have_t0 = false;
+	s->next_k = s->frames = 0;
+	s->carry_len = 0;
+	s->last_input_ns = now;
+	s->producer = producer;
+	s->state = RUNNING;
+	s->end_reason = "end";
+	return 0;
+}
+
+int vm_session_start_local(struct vm_session *s, double rate, int64_t now)
+{
+	const struct vm_model *m = s->cfg.model;
+	if (s->state != IDLE)
+		finish_utterance(s, "restart");
+	s->local = true;
+	if (begin_utterance(s, NULL, rate, F32LE, s->cfg.lookahead_s, m->default_emotion,
+			    m->default_profile, false, now) < 0)
+		return -ENOMEM;
+	for (size_t i = 0; i < s->n_cons; i++)
+		send_ready(s, s->cons[i].conn);
+	return 0;
+}
+
+void vm_session_local_audio(struct vm_session *s, const float *x, size_t n, int64_t now)
+{
+	if (!s->local || s->state != RUNNING || n == 0)
+		return;
+	if (!s->have_t0) {
+		s->have_t0 = true;
+		s->t0_ns = now;
+	}
+	s->last_input_ns = now;
+	push_samples(s, (const uint8_t *)x, n);
+}
+
+void vm_session_end_local(struct vm_session *s, const char *reason)
+{
+	if (s->local)
+		end_audio(s, reason);
+}
+
+/* The protocol's code for an error of vm_scheduler_add. */
+static enum vm_error_code event_error_code(int err)
+{
+	switch (err) {
+	case -EEXIST:
+		return VM_ERR_OVERLAP;
+	case -ETIME:
+		return VM_ERR_TOO_LATE;
+	case -ERANGE:
+		return VM_ERR_TOO_EARLY;
+	case -ENOSPC:
+		return VM_ERR_QUEUE_FULL;
+	default:
+		return VM_ERR_BAD_TIME;
+	}
+}
+
+static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
+{
+	if (!is_producer(s, conn, "phonemes"))
+		return;
+	s->last_input_ns = now;
+	enum vm_alphabet alpha = VM_ALPHA_SAMPA;
+	bool ok = true;
+	const char *an = field_string(s, conn, o, "phonemes", "alphabet", &ok);
+	if (!ok)
+		return;
+	if (an && vm_alphabet_from_name(an, &alpha) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD,
+		       "phonemes: alphabet '%.40s' is not sampa, xsampa, arpabet, ipa or espeak", an);
+		return;
+	}
+	const cJSON *items = cJSON_GetObjectItemCaseSensitive(o, "items"), *it;
+	if (!cJSON_IsArray(items)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: items must be an array of "
+						  "{\"p\", \"start\", \"end\"}");
+		return;
+	}
+	int i = 0, errors = 0;
+	enum vm_error_code rest_code = VM_ERR_BAD_FIELD;
+	cJSON_ArrayForEach(it, items)
+	{
+		const cJSON *p = cJSON_GetObjectItemCaseSensitive(it, "p");
+		const cJSON *st = cJSON_GetObjectItemCaseSensitive(it, "start");
+		const cJSON *en = cJSON_GetObjectItemCaseSensitive(it, "end");
+		enum vm_error_code code = VM_ERR_COUNT;
+		char why[160] = "";
+		if (!cJSON_IsObject(it) || !cJSON_IsString(p)) {
+			code = VM_ERR_BAD_FIELD;
+			snprintf(why, sizeof why, "p must be a string");
+		} else if (!cJSON_IsNumber(st) || !cJSON_IsNumber(en)) {
+			code = VM_ERR_BAD_TIME;
+			snprintf(why, sizeof why, "start and end must be numbers (seconds)");
+		} else {
+			enum vm_phone_class nearest = VM_PC_SILENCE;
+			vm_phone ph = vm_phone_decode(alpha, p->valuestring, &nearest);
+			int e = vm_pipeline_phoneme(s->p, ph, nearest, st->valuedouble,
+						    en->valuedouble, NULL);
+			if (e < 0) {
+				code = event_error_code(e);
+				snprintf(why, sizeof why, "%s", vm_scheduler_error_text(e));
+			} else if (ph == VM_PHONE_UNKNOWN) {
+				code = VM_ERR_UNKNOWN_PHONEME;
+				snprintf(why, sizeof why, "unknown %s phoneme '%.32s', used as %s",
+					 vm_alphabet_name(alpha), p->valuestring,
+					 vm_phone_class_name(nearest));
+			}
+		}
+		if (code != VM_ERR_COUNT) {
+			if (errors++ < MAX_ITEM_ERRORS) {
+				errorf(s, conn, code, "phonemes item %d: %s", i, why);
+			} else {
+				vm_metrics.rejected[code]++;
+				/* the summary names the refusals' code when
+				 * they share one */
+				if (errors == MAX_ITEM_ERRORS + 1)
+					rest_code = code;
+				else if (rest_code != code)
+					rest_code = VM_ERR_BAD_FIELD;
+			}
+		}
+		i++;
+	}
+	if (errors > MAX_ITEM_ERRORS) {
+		/* each refused item is counted above: the summary is not */
+		char msg[96];
+		snprintf(msg, sizeof msg, "phonemes: %d more items refused",
+			 errors - MAX_ITEM_ERRORS);
+		send_error(s, conn, rest_code, msg, false);
+	}
+}
+
+static void on_emotion(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
+{
+	if (!is_producer(s, conn, "emotion"))
+		return;
+	s->last_input_ns = now;
+	bool ok = true;
+	const char *name = field_string(s, conn, o, "emotion", "emotion", &ok);
+	if (!ok)
+		return;
+	int e = name ? vm_model_emotion(vm_pipeline_model(s->p), name) : -1;
+	if (e < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "emotion: no emotion '%.40s'", name ? name : "");
+		return;
+	}
+	double at = (double)s->next_k / s->cfg.fps + s->lookahead;
+	const cJSON *ja = cJSON_GetObjectItemCaseSensitive(o, "at");
+	if (ja && (!cJSON_IsNumber(ja) || !(ja->valuedouble >= 0 && ja->valuedouble < 1e7))) {
+		errorf(s, conn, VM_ERR_BAD_TIME, "emotion: at must be a media time >= 0 s");
+		return;
+	}
+	if (ja)
+		at = ja->valuedouble;
+	if (vm_pipeline_emotion(s->p, at, e) < 0)
+		errorf(s, conn, VM_ERR_QUEUE_FULL, "emotion: too many emotion changes pending");
+}
+
+void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t len, int64_t now)
+{
+	s->now_ns = now;
+	const char *end = NULL;
+	cJSON *o = cJSON_ParseWithLengthOpts(msg, len, &end, false);
+	/* nothing but blanks may follow the object */
+	while (o && end && end < msg + len && strchr(" \t\r\n", *end) && *end)
+		end++;
+	if (o && end && end < msg + len) {
+		cJSON_Delete(o);
+		o = NULL;
+	}
+	if (!cJSON_IsObject(o)) {
+		errorf(s, conn, VM_ERR_BAD_JSON, "not a JSON object");
+		cJSON_Delete(o);
+		return;
+	}
+	const cJSON *t = cJSON_GetObjectItemCaseSensitive(o, "type");
+	const char *type = cJSON_IsString(t) ? t->valuestring : NULL;
+	if (!type)
+		errorf(s, conn, VM_ERR_UNKNOWN_TYPE, "a message needs a \"type\"");
+	else if (!strcmp(type, "start"))
+		on_start(s, conn, o, now);
+	else if (!strcmp(type, "phonemes"))
+		on_phonemes(s, conn, o, now);
+	else if (!strcmp(type, "emotion"))
+		on_emotion(s, conn, o, now);
+	else if (!strcmp(type, "end")) {
+		if (is_producer(s, conn, "end")) {
+			end_audio(s, "end");
+			pump(s);
+		}
+	} else
+		errorf(s, conn, VM_ERR_UNKNOWN_TYPE, "unknown message type '%.40s'", type);
+	cJSON_Delete(o);
+}
+
+/* Runs the pipeline over samples in the utterance's encoding. */
+static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
+{
+	size_t width = s->enc == S16LE ? 2 : 4;
+	while (n_samples) {
+		size_t k = n_samples < CONV_SAMPLES ? n_samples : CONV_SAMPLES;
+		/* little-endian host (x86, arm): the bytes are the samples */
+		if (s->enc == S16LE) {
+			memcpy(s->conv.s16, p, k * width);
+			vm_pipeline_push_s16(s->p, s->conv.s16, k);
+		} else {
+			memcpy(s->conv.f32, p, k * width);
+			vm_pipeline_push_f32(s->p, s->conv.f32, k);
+		}
+		p += k * width;
+		n_samples -= k;
+	}
+}
+
+static void set_paused(struct vm_session *s, void *conn)
+{
+	if (s->paused == conn)
+		return;
+	if (s->cfg.ops->pause && s->paused)
+		s->cfg.ops->pause(s->paused, false);
+	s->paused = conn;
+	if (s->cfg.ops->pause && conn) {
+		s->cfg.ops->pause(conn, true);
+		vm_metrics.producers_paused++;
+	}
+}
+
+size_t vm_session_analyse(struct vm_session *s)
+{
+	set_paused(s, NULL);
+	if (!s->pending_len)
+		return 0;
+	size_t n = s->pending_len / (s->enc == S16LE ? 2 : 4);
+	s->pending_len = 0;
+	analyse_samples(s, s->pending, n);
+	return n;
+}
+
+/* Received samples: asap audio is analysed now, realtime audio waits in the
+ * pending buffer for the tick unless it does not fit. */
+static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
+{
+	size_t width = s->enc == S16LE ? 2 : 4, bytes = n_samples * width;
+	s->samples += n_samples;
+	if (!s->asap && s->pending_len + bytes <= PENDING_BYTES) {
+		memcpy(s->pending + s->pending_len, p, bytes);
+		s->pending_len += bytes;
+		if (PENDING_BYTES - s->pending_len < PENDING_ROOM && s->producer)
+			set_paused(s, s->producer); /* until the tick has analysed it */
+		return;
+	}
+	vm_session_analyse(s);
+	analyse_samples(s, p, n_samples);
+}
+
+void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t len, bool first,
+		      bool last, int64_t now)
+{
+	s->now_ns = now;
+	if (first) {
+		s->audio_refused = !is_producer(s, conn, "audio");
+		s->carry_len = 0;
+	}
+	if (s->audio_refused)
+		return;
+	s->last_input_ns = now;
+	if (!s->have_t0 && len > 0) {
+		s->have_t0 = true;
+		s->t0_ns = now;
+	}
+	size_t width = s->enc == S16LE ? 2 : 4;
+	const uint8_t *p = data;
+	/* complete a sample split across fragments */
+	while (s->carry_len && len) {
+		s->carry[s->carry_len++] = *p++;
+		len--;
+		if (s->carry_len == width) {
+			push_samples(s, s->carry, 1);
+			s->carry_len = 0;
+		}
+	}
+	size_t whole = len / width;
+	push_samples(s, p, whole);
+	p += whole * width;
+	len -= whole * width;
+	memcpy(s->carry + s->carry_len, p, len);
+	s->carry_len += len;
+	if (last && s->carry_len) {
+		errorf(s, conn, VM_ERR_ODD_LENGTH,
+		       "audio: %zu trailing bytes are not a whole %s sample; dropped", s->carry_len,
+		       s->enc == S16LE ? "s16le" : "f32le");
+		s->carry_len = 0;
+	}
+	if (s->asap)
+		pump(s);
+}

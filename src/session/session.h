@@ -1,0 +1,109 @@
+/* visemed — one session of the daemon: one voice, one audio timeline, its
+ * consumers, and the pacing of its frames (docs/PROTOCOL.md).
+ *
+ * The session knows nothing of libwebsockets: connections are opaque
+ * pointers and everything it sends goes through `ops`, so the whole protocol
+ * logic can be driven by the server (src/server.c) or by a test.
+ *
+ * Main thread only.  Memory is allocated when a session is created and when
+ * an utterance starts; pacing, frames and audio do not allocate.
+ */
+#ifndef VISEMED_SESSION_H
+#define VISEMED_SESSION_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "protocol.h"
+#include "visemed/model.h"
+
+enum vm_send_kind {
+	VM_SEND_CONTROL,   /* queued in order, never dropped silently */
+	VM_SEND_FRAME,     /* a one-frame slot where the latest wins */
+	VM_SEND_FRAME_NOW, /* a paced frame: written at once when conn has
+			    * nothing queued, else as VM_SEND_FRAME */
+};
+
+struct vm_session_ops {
+	/* Sends or queues a message for conn. */
+	void (*send)(void *conn, const char *msg, size_t len, enum vm_send_kind kind);
+	/* Closes conn after its queued messages (after a fatal error). */
+	void (*close)(void *conn);
+	/* True while conn still holds an unsent frame (asap pacing waits). */
+	bool (*frame_pending)(void *conn);
+	/* Optional: stop (true) or resume (false) reading from conn, while
+	 * the audio it sent waits to be analysed (TCP then slows it down). */
+	void (*pause)(void *conn, bool paused);
+};
+
+struct vm_session_config {
+	struct vm_model *model; /* for the next utterance: its pipeline takes a reference */
+	const struct vm_session_ops *ops;
+	double fps;               /* frames per second of realtime pacing */
+	double lookahead_s;       /* default for `start` */
+	size_t max_clients;       /* connections per session */
+	size_t max_events;        /* phoneme queue of the scheduler */
+	double idle_timeout_s;    /* see vm_session_tick */
+	int log_lines_per_s;      /* rate limit of this session's log */
+};
+
+struct vm_session;
+
+/* Returns 0 and the session in *out, or -ENOMEM.  `id` is copied. */
+int vm_session_new(const char *id, const struct vm_session_config *c, struct vm_session **out);
+void vm_session_free(struct vm_session *s);
+const char *vm_session_id(const struct vm_session *s);
+
+/* New settings (a reload): the model and lookahead apply from the next
+ * utterance, so that SIGHUP never changes a running one; max_clients stays
+ * what it was at creation. */
+void vm_session_set_config(struct vm_session *s, const struct vm_session_config *c);
+
+/* Adds a consumer.  Returns 0, or -ENOSPC (the error has been sent and the
+ * connection closed) when the session is full. */
+int vm_session_attach(struct vm_session *s, void *conn, int64_t now_ns);
+/* Removes a connection; a producer leaving ends its utterance. */
+void vm_session_detach(struct vm_session *s, void *conn, int64_t now_ns);
+size_t vm_session_clients(const struct vm_session *s);
+
+/* A complete text message from conn. */
+void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t len,
+		     int64_t now_ns);
+/* A fragment of a binary message (audio).  `first`/`last` mark the
+ * message's first and final fragment. */
+void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t len,
+		      bool first, bool last, int64_t now_ns);
+/* Reports an error to conn (e.g. too_big from the server's reassembly). */
+void vm_session_error(struct vm_session *s, void *conn, enum vm_error_code e,
+		      const char *message);
+
+/* Pacing: sends the frame that is due at monotonic time now_ns (skipping
+ * missed ones), ends utterances that are complete or idle.  Returns the
+ * number of frames produced.  Audio received for a realtime utterance is
+ * analysed here, just before the frame that needs it, or by
+ * vm_session_analyse(). */
+int vm_session_tick(struct vm_session *s, int64_t now_ns);
+/* The same; with analyse_first false the frame is made from what has been
+ * analysed so far (an overloaded server keeps its clock). */
+int vm_session_tick_ex(struct vm_session *s, int64_t now_ns, bool analyse_first);
+/* Analyses the audio received and not yet analysed (the server calls it
+ * after a tick's frames are out, so that ingest never delays them).
+ * Returns the number of samples analysed. */
+size_t vm_session_analyse(struct vm_session *s);
+/* A consumer took its frame: asap pacing may produce the next. */
+void vm_session_writable(struct vm_session *s, void *conn);
+
+/* True when nobody has been attached for idle_timeout_s: the server frees
+ * the session. */
+bool vm_session_expired(const struct vm_session *s, int64_t now_ns);
+
+/* A session fed by the capture device rather than a connection: starts an
+ * utterance at `rate` (realtime pacing, the configured defaults), takes
+ * float samples, and ends it (the device stopped).  Any client of such a
+ * session may send phonemes and emotions. */
+int vm_session_start_local(struct vm_session *s, double rate, int64_t now_ns);
+void vm_session_local_audio(struct vm_session *s, const float *x, size_t n, int64_t now_ns);
+void vm_session_end_local(struct vm_session *s, const char *reason);
+
+#endif

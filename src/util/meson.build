@@ -1,0 +1,3 @@
+# Built into libvisemed (core), whose objects the daemon links too.
+util_inc = include_directories('.')
+util_sources = files('jsonc.c')

@@ -16,5 +16,5 @@ subdir('cli')
 visemed = executable('visemed', cli_sources,
   include_directories: [public_inc, cli_inc],
   dependencies: cli_deps,
-  c_args: cli_args,
+  c_args: cli_args + '-DVM_VERSION="@0@"'.format(meson.project_version()), # --version
   install: true)

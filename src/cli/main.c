@@ -3,6 +3,7 @@
 #include <string.h>
 
 #include "cli.h"
+#include "visemed/visemed.h"
 
 static const struct command {
 	const char *name;
@@ -25,7 +26,22 @@ static void usage(FILE *to)
 	fputs("usage: visemed COMMAND [OPTIONS] ...\n\ncommands:\n", to);
 	for (size_t i = 0; i < sizeof commands / sizeof *commands; i++)
 		fprintf(to, "  %-9s %s\n", commands[i].name, commands[i].summary);
-	fputs("\n'visemed COMMAND --help' describes each.\n", to);
+	fputs("\n'visemed COMMAND --help' describes each.\n"
+	      "\noptions:\n"
+	      "  -h, --help     this text (also 'visemed help')\n"
+	      "  --version      the version (also 'visemed version')\n",
+	      to);
+}
+
+/* VM_VERSION is the program's own (src/meson.build).  The program links
+ * libvisemed.a, so the library's agrees today; were it linked to the shared
+ * one and run against another build of it, the mismatch is worth seeing. */
+static int version(void)
+{
+	printf("visemed %s\n", VM_VERSION);
+	if (strcmp(vm_version(), VM_VERSION) != 0)
+		printf("libvisemed %s\n", vm_version());
+	return 0;
 }
 
 int main(int argc, char **argv)
@@ -38,6 +54,8 @@ int main(int argc, char **argv)
 		usage(stdout);
 		return 0;
 	}
+	if (!strcmp(argv[1], "--version") || !strcmp(argv[1], "version"))
+		return version();
 	for (size_t i = 0; i < sizeof commands / sizeof *commands; i++)
 		if (!strcmp(argv[1], commands[i].name))
 			return commands[i].run(argc - 1, argv + 1);

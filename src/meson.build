@@ -18,3 +18,20 @@ visemed = executable('visemed', cli_sources,
   dependencies: cli_deps,
   c_args: cli_args + '-DVM_VERSION="@0@"'.format(meson.project_version()), # --version
   install: true)
+
+# The man page, from the program's own --help and --version (help2man is
+# optional: without it there is no page), with each command's --help.
+help2man = find_program('help2man', required: false)
+if help2man.found()
+  man_commands = custom_target('man-commands',
+    output: 'visemed-commands.h2m',
+    command: [files('../scripts/man-sections'), visemed, '@OUTPUT@'])
+  custom_target('man',
+    input: [files('../docs/visemed.h2m'), man_commands],
+    output: 'visemed.1',
+    command: [help2man, '--no-info', '--output=@OUTPUT@', '--include=@INPUT0@',
+      '--include=@INPUT1@',
+      '--name=real-time speech animation: viseme weights from speech and phonemes', visemed],
+    install: true,
+    install_dir: get_option('mandir') / 'man1')
+endif

@@ -23,11 +23,13 @@ static const struct command {
 
 static void usage(FILE *to)
 {
-	fputs("usage: visemed COMMAND [OPTIONS] ...\n\ncommands:\n", to);
+	/* capitalised headings, unlike the commands' own: help2man takes
+	 * "Usage:" and "Options:" for the man page's SYNOPSIS and OPTIONS */
+	fputs("Usage: visemed COMMAND [OPTIONS] ...\n\nCommands:\n", to);
 	for (size_t i = 0; i < sizeof commands / sizeof *commands; i++)
 		fprintf(to, "  %-9s %s\n", commands[i].name, commands[i].summary);
 	fputs("\n'visemed COMMAND --help' describes each.\n"
-	      "\noptions:\n"
+	      "\nOptions:\n"
 	      "  -h, --help     this text (also 'visemed help')\n"
 	      "  --version      the version (also 'visemed version')\n",
 	      to);

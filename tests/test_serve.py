@@ -820,7 +820,7 @@ def test_burst_of_small_messages_loses_nothing():
     waits in the session's pending buffer, the producer is paused while
     that is full (TCP holds the rest) and resumed as the tick analyses it;
     every frame still equals render.  Once on the daemon's libev loop, once
-    on libwebsockets' poll() loop (VISEMED_EVENT_LOOP=poll)."""
+    on libwebsockets' poll() loop (backends.event_loop "poll")."""
     sp = speech("fox")
     want = sp.render()
     chunks = [sp.pcm[i:i + 640] for i in range(0, len(sp.pcm), 640)]
@@ -850,8 +850,8 @@ def test_burst_of_small_messages_loses_nothing():
         assert not c.errors(), c.errors()
         await c.close()
 
-    for loop in ("libev", "poll"):
-        with Daemon(env={"VISEMED_EVENT_LOOP": loop}) as d:
+    for loop in ("auto", "poll"):  # auto: libev where the build and the plugin have it
+        with Daemon({"backends": {"event_loop": loop}}) as d:
             arun(main(d, loop))
 
 
@@ -1505,6 +1505,12 @@ def test_stalled_client():
         late = m1["visemed_ticks_late_total"] - m0["visemed_ticks_late_total"]
         too_slow = d.rejected(m1)["too_slow"] - d.rejected(m0)["too_slow"]
         gaps = {c.name: max(intervals_ms(c.frame_times())) for c in (w, p, q)}
+        if closed_after is None and "socket queues none" in d.stderr():
+            # a portable build cannot read the kernel's queue: a client that
+            # stopped reading is seen only once the socket buffers are full
+            note("stalled client: not closed within 7.5 s; this build cannot read a "
+                 "socket's queue (portable), so it closes one only when the socket is full")
+            return
         assert closed_after is not None, "the stalled client was never closed"
         note(f"stalled client: {got} bytes ({len(rseq)} frames, up to seq {rseq[-1]}) had "
              f"reached it in the end; its receive queue last grew ({inq} bytes) at "
@@ -1616,8 +1622,8 @@ def test_slow_reader_gets_a_whole_stream():
         assert_seq(p.frames(), "the producer", 0)
         await p.close()
 
-    for how, env in (("io_uring", None), ("send", {"VISEMED_IO_URING": "0"})):
-        with Daemon(cfg, env=env) as d:
+    for how, writes in (("io_uring", "auto"), ("send", "send")):
+        with Daemon(dict(cfg, backends={"frame_writes": writes})) as d:
             batching = how == "io_uring" and "one system call each" not in d.stderr()
             if how == "io_uring" and not batching:
                 note("io_uring unavailable here: " + d.stderr().strip())

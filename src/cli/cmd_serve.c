@@ -6,9 +6,7 @@
 
 #include "cli.h"
 #include "server.h"
-#ifdef VM_HAVE_PORTAUDIO
 #include "capture.h"
-#endif
 
 static const char usage[] =
 	"usage: visemed serve [OPTIONS]\n"
@@ -122,10 +120,5 @@ int vm_cmd_devices(int argc, char **argv)
 		     "host API, channels,\ndefault rate; * marks the default input.");
 		return 0;
 	}
-#ifdef VM_HAVE_PORTAUDIO
 	return vm_capture_list(stdout) < 0 ? 1 : 0;
-#else
-	vm_cli_error("devices", "this build has no PortAudio");
-	return 1;
-#endif
 }

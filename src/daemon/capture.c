@@ -19,7 +19,9 @@
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
+#ifdef VM_LINUX_INTERFACES
 #include <sys/prctl.h>
+#endif
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -122,13 +124,20 @@ static int64_t mono_ns(void)
 	return (int64_t)ts.tv_sec * NS + ts.tv_nsec;
 }
 
-static void __attribute__((noreturn)) child_main(int fd, const char *device, double rate)
+static void __attribute__((noreturn)) child_main(int fd, const char *device, double rate,
+						 pid_t parent)
 {
 	/* Only the pipe stays open: no client socket lives on in here. */
 	if (dup2(fd, 3) < 0)
 		_exit(1);
 	fd = 3;
+#ifdef VM_LINUX_INTERFACES
 	close_range(4, ~0U, 0);
+#else
+	long max = sysconf(_SC_OPEN_MAX);
+	for (long i = 4; i < (max > 0 && max < 65536 ? max : 65536); i++)
+		close((int)i);
+#endif
 	int null = open("/dev/null", O_RDWR);
 	if (null >= 0) { /* ALSA and JACK talk a lot while scanning */
 		dup2(null, 1);
@@ -138,7 +147,9 @@ static void __attribute__((noreturn)) child_main(int fd, const char *device, dou
 	sigfillset(&all);
 	sigprocmask(SIG_UNBLOCK, &all, NULL);
 	signal(SIGPIPE, SIG_DFL);
-	prctl(PR_SET_PDEATHSIG, SIGKILL);
+#ifdef VM_LINUX_INTERFACES
+	prctl(PR_SET_PDEATHSIG, SIGKILL); /* at once, rather than at the next check */
+#endif
 
 	struct child c = {.fd = fd};
 	uint32_t cap = 1;
@@ -179,6 +190,8 @@ static void __attribute__((noreturn)) child_main(int fd, const char *device, dou
 	for (;;) {
 		struct timespec nap = {0, DRAIN_NS};
 		nanosleep(&nap, NULL);
+		if (getppid() != parent)
+			_exit(0); /* the daemon is gone */
 		uint32_t n;
 		while ((n = vm_ring_read(&c.ring, block, sizeof block / sizeof *block)) > 0) {
 			put_record(fd, REC_SAMPLES, block, n * sizeof(float));
@@ -197,19 +210,20 @@ static void __attribute__((noreturn)) child_main(int fd, const char *device, dou
 
 /* ---- the daemon's side ---- */
 
-struct vm_capture *vm_capture_new(const char *device, double rate_hz, double retry_s, char *why,
-				  size_t why_len)
+int vm_capture_new(const char *device, double rate_hz, double retry_s, struct vm_capture **out,
+		   char *why, size_t why_len)
 {
 	struct vm_capture *c = calloc(1, sizeof *c);
 	if (!c) {
 		snprintf(why, why_len, "out of memory");
-		return NULL;
+		return -ENOMEM;
 	}
 	snprintf(c->device, sizeof c->device, "%s", device ? device : "");
 	c->rate = rate_hz;
 	c->retry_ns = (int64_t)(retry_s * NS);
 	c->fd = -1;
-	return c;
+	*out = c;
+	return 0;
 }
 
 static void reap(struct vm_capture *c)
@@ -237,9 +251,11 @@ static void spawn(struct vm_capture *c, int64_t now)
 {
 	c->next_try_ns = now + c->retry_ns;
 	int p[2];
-	if (pipe2(p, O_CLOEXEC) < 0)
+	if (pipe(p) < 0)
 		return;
-	pid_t pid = fork();
+	fcntl(p[0], F_SETFD, FD_CLOEXEC);
+	fcntl(p[1], F_SETFD, FD_CLOEXEC);
+	pid_t parent = getpid(), pid = fork();
 	if (pid < 0) {
 		close(p[0]);
 		close(p[1]);
@@ -247,7 +263,7 @@ static void spawn(struct vm_capture *c, int64_t now)
 	}
 	if (pid == 0) {
 		close(p[0]);
-		child_main(p[1], c->device, c->rate);
+		child_main(p[1], c->device, c->rate, parent);
 	}
 	close(p[1]);
 	fcntl(p[0], F_SETFL, O_NONBLOCK);
@@ -393,7 +409,7 @@ int vm_capture_list(FILE *out)
 	}
 	if (e != paNoError) {
 		fprintf(stderr, "visemed devices: PortAudio: %s\n", Pa_GetErrorText(e));
-		return -1;
+		return -EIO;
 	}
 	if (!shown)
 		fprintf(out, "no input devices\n");

@@ -19,10 +19,10 @@
 struct vm_capture;
 
 /* device: a (part of a) device name from vm_capture_list, or "" for the
- * default input.  Returns NULL on ENOMEM or when PortAudio cannot be
- * initialised at all (reason in why). */
-struct vm_capture *vm_capture_new(const char *device, double rate_hz, double retry_s, char *why,
-				  size_t why_len);
+ * default input.  Returns 0, -ENOMEM, or -ENOSYS in a build without
+ * PortAudio (capture_none.c), with the reason. */
+int vm_capture_new(const char *device, double rate_hz, double retry_s, struct vm_capture **out,
+		   char *why, size_t why_len);
 void vm_capture_free(struct vm_capture *c);
 
 /* Main thread, every tick: (re)opens the device when due, detects a stream
@@ -33,7 +33,8 @@ size_t vm_capture_poll(struct vm_capture *c, int64_t now_ns, float *out, size_t 
 /* Samples dropped because the main thread fell behind. */
 uint64_t vm_capture_overruns(struct vm_capture *c);
 
-/* Prints the input devices, one per line; returns how many, or -1. */
+/* Prints the input devices, one per line; returns how many, or a negative
+ * errno with the reason printed. */
 int vm_capture_list(FILE *out);
 
 #endif

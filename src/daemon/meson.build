@@ -1,24 +1,45 @@
 # The daemon: the only code that includes libwebsockets.h and portaudio.h.
+# Back ends are files behind small interfaces; this is where a build picks
+# them (the event loop and the frame writes also have a run-time setting,
+# `backends` in config/visemed.json):
+#   loop.h     loop_libev.c (with libev) and loop_poll.c
+#   clock.h    clock_timerfd.c (Linux) or clock_lws.c (POSIX)
+#   signals.h  signals_fd.c (Linux) or signals_pipe.c (POSIX)
+#   sendq.h    sendq_uring.c (liburing) or sendq_none.c
+#   sockstat.h sockstat_linux.c or sockstat_none.c
+#   capture.h  capture.c (PortAudio) or capture_none.c
+#   notify.c   sd_notify with libsystemd, else nothing
+# -Dportable=true keeps to POSIX and libwebsockets (no timerfd, signalfd,
+# io_uring, SIOCOUTQNSD, prctl), as macOS and the BSDs have.
 daemon_inc = include_directories('.')
-daemon_args = []
 if lws_dep.found()
-  daemon_sources = files('server.c', 'server_config.c', 'sendq.c', 'sockstat.c', 'notify.c')
-  daemon_args += '-DVM_HAVE_DAEMON=1'
+  linux = host_machine.system() == 'linux' and not get_option('portable')
+  daemon_sources = files('server.c', 'server_config.c', 'watch.c', 'loop.c', 'loop_poll.c',
+    'notify.c')
+  daemon_args = ['-DVM_HAVE_DAEMON=1']
   daemon_deps = [session_dep, lws_dep]
+  if linux
+    daemon_sources += files('clock_timerfd.c', 'signals_fd.c', 'sockstat_linux.c')
+    daemon_args += '-DVM_LINUX_INTERFACES=1'
+  else
+    daemon_sources += files('clock_lws.c', 'signals_pipe.c', 'sockstat_none.c')
+  endif
   if portaudio_dep.found()
     daemon_sources += files('capture.c')
-    daemon_args += '-DVM_HAVE_PORTAUDIO=1'
     daemon_deps += portaudio_dep
+  else
+    daemon_sources += files('capture_none.c')
   endif
-  # libev (epoll) under libwebsockets when its event-lib plugin is there
   if libev_dep.found()
+    daemon_sources += files('loop_libev.c')
     daemon_args += '-DVM_HAVE_LIBEV=1'
     daemon_deps += libev_dep
   endif
-  # the tick's frames in one system call per batch
-  if uring_dep.found()
-    daemon_args += '-DVM_HAVE_URING=1'
+  if uring_dep.found() and linux
+    daemon_sources += files('sendq_uring.c')
     daemon_deps += uring_dep
+  else
+    daemon_sources += files('sendq_none.c')
   endif
   if systemd_dep.found()
     daemon_args += '-DVM_HAVE_SYSTEMD=1'
@@ -28,5 +49,5 @@ if lws_dep.found()
     include_directories: [public_inc, util_inc, daemon_inc],
     dependencies: daemon_deps, c_args: daemon_args)
   daemon_dep = declare_dependency(link_with: libdaemon, include_directories: daemon_inc,
-    dependencies: daemon_deps, compile_args: daemon_args)
+    dependencies: daemon_deps, compile_args: ['-DVM_HAVE_DAEMON=1'])
 endif

@@ -8,9 +8,10 @@
  * every send is non-blocking (MSG_DONTWAIT), so it completes inside the
  * submission and its result is known before the tick goes on.
  *
- * Without liburing at build time, or when the kernel refuses io_uring
- * (kernel.io_uring_disabled, a seccomp filter), vm_sendq_new() returns NULL
- * and the caller writes each frame itself.
+ * Back ends, one compiled: sendq_uring.c (liburing) and sendq_none.c.  In a
+ * build without liburing, or when the kernel refuses io_uring
+ * (kernel.io_uring_disabled, a seccomp filter), vm_sendq_new() fails and the
+ * caller writes each frame itself.
  */
 #ifndef VISEMED_SENDQ_H
 #define VISEMED_SENDQ_H
@@ -25,9 +26,10 @@ struct vm_sendq;
 typedef void (*vm_sendq_done_fn)(void *tag, int result, void *arg);
 
 /* A queue of up to `entries` sends whose results go to done(tag, result,
- * arg); NULL when io_uring is unavailable (why, for the log, in `why`). */
-struct vm_sendq *vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, char *why,
-			      size_t why_len);
+ * arg).  -ENOSYS (or the kernel's error) when io_uring is unavailable, with
+ * the reason for the log. */
+int vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, struct vm_sendq **out,
+		 char *why, size_t why_len);
 void vm_sendq_free(struct vm_sendq *q);
 
 /* Queues len bytes at buf for socket fd.  buf must stay unchanged until its

@@ -2,12 +2,12 @@
  * signals, HTTP health and metrics, capture.  Protocol logic lives in
  * src/session.c; this file moves bytes and time.
  *
- * Everything runs on the main thread inside the lws event loop (DESIGN §5).
- * Three file descriptors are adopted into the loop as raw files:
- *   - a timerfd ticking at 4 x fps on absolute CLOCK_MONOTONIC expirations
- *     (the kernel re-arms it from its previous expiry, so it never drifts);
- *     each tick sends the frames that are due and checks for stalled clients;
- *   - a signalfd for SIGTERM, SIGINT and SIGHUP;
+ * Everything runs on the main thread inside the event loop (loop.h): the
+ * pacing clock (clock.h) ticks at 4 x fps on a CLOCK_MONOTONIC grid, and each
+ * tick sends the frames that are due, analyses what came in and checks for
+ * stalled clients; SIGTERM, SIGINT and SIGHUP arrive as calls from the loop
+ * too (signals.h).  The back ends behind those interfaces, and the io_uring
+ * batch, are chosen in start_backends() and in src/daemon/meson.build.
  * Outgoing data per connection: a one-frame slot (latest frame wins) and a
  * short queue of control messages, all preallocated when it connects; a
  * consumer that takes nothing for client_max_lag_s is closed.  The tick's
@@ -20,26 +20,21 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/signalfd.h>
-#include <sys/timerfd.h>
-#include <time.h>
-#include <unistd.h>
 
 #include <libwebsockets.h>
-#ifdef VM_HAVE_LIBEV
-#include <ev.h>
-#endif
 
+#include "clock.h"
+#include "loop.h"
 #include "metrics.h"
 #include "notify.h"
 #include "sendq.h"
 #include "server.h"
 #include "session.h"
+#include "signals.h"
 #include "sockstat.h"
 #include "visemed/encode.h"
-#ifdef VM_HAVE_PORTAUDIO
+#include "watch.h"
 #include "capture.h"
-#endif
 
 #define NS 1000000000LL
 #define CTRL_SLOTS 16
@@ -88,16 +83,16 @@ struct server {
 	const char *config_path;
 	void (*overrides)(struct vm_server_config *, void *);
 	void *overrides_arg;
-	struct lws_context *ctx;
-	void *ev; /* the libev loop (epoll) lws runs on; NULL: lws_service() and poll() */
+	struct vm_loop *loop;
 	struct lws_vhost *vh;
+	struct vm_clock *clock;
+	struct vm_signals *signals;
 	struct vm_model *model; /* for new utterances; running ones hold theirs */
 	struct vm_session **sessions;
 	size_t n_sessions, sessions_cap;
 	struct vm_session *capture_session;
 	struct conn *conns;
-	int timer_fd, signal_fd;
-	int64_t tick_next_ns, tick_period_ns; /* the timer's next nominal expiry */
+	int64_t tick_next_ns, tick_period_ns; /* the clock's next nominal tick */
 	size_t analyse_from;      /* first session of the next tick's ingest */
 	int64_t next_stall_check_ns;
 	int64_t next_expiry_check_ns;
@@ -107,20 +102,16 @@ struct server {
 	struct vm_notify *notify;
 	struct vm_sendq *sendq; /* NULL: each frame through lws_write() */
 	bool batching;          /* in make_frames(): frames go to sendq */
-#ifdef VM_HAVE_PORTAUDIO
-	struct vm_capture *capture;
+	struct vm_capture *capture; /* NULL: no capture configured */
 	bool capture_was_up;
 	float *capture_buf;
-#endif
 };
 
 static struct server srv;
 
 static int64_t now_ns(void)
 {
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (int64_t)ts.tv_sec * NS + ts.tv_nsec;
+	return vm_clock_now_ns();
 }
 
 /* ---- outgoing ---- */
@@ -590,7 +581,6 @@ static void check_stalled(int64_t now)
 	}
 }
 
-#ifdef VM_HAVE_PORTAUDIO
 static void poll_capture(int64_t now)
 {
 	if (!srv.capture)
@@ -610,17 +600,10 @@ static void poll_capture(int64_t now)
 	vm_metrics.capture_up = up;
 	vm_metrics.ring_overruns = vm_capture_overruns(srv.capture);
 }
-#endif
 
 static void stop_loop(void)
 {
-#ifdef VM_HAVE_LIBEV
-	if (srv.ev) {
-		ev_break(srv.ev, EVBREAK_ALL);
-		return;
-	}
-#endif
-	lws_cancel_service(srv.ctx);
+	vm_loop_stop(srv.loop);
 }
 
 /* The frames due at this tick.  Each is made from all the audio received
@@ -664,11 +647,9 @@ static void analyse_received(int64_t t0)
 	}
 }
 
-static void on_tick(void)
+static void on_tick(uint64_t expirations, void *arg)
 {
-	uint64_t expirations = 0;
-	if (read(srv.timer_fd, &expirations, sizeof expirations) != sizeof expirations)
-		return;
+	(void)arg;
 	int64_t t0 = now_ns();
 	/* Frame deadlines are compared with the nominal time of this tick, not
 	 * with when the loop got round to the timer: each frame then leaves at
@@ -678,9 +659,7 @@ static void on_tick(void)
 	vm_metrics.ticks++;
 	if (expirations > 1)
 		vm_metrics.ticks_late += expirations - 1;
-#ifdef VM_HAVE_PORTAUDIO
 	poll_capture(t0);
-#endif
 	make_frames(tick_ns, t0);
 	analyse_received(t0);
 	if (t0 >= srv.next_stall_check_ns) {
@@ -718,15 +697,13 @@ static void begin_shutdown(void)
 	}
 }
 
-static void on_signal(void)
+static void on_signal(int signo, void *arg)
 {
-	struct signalfd_siginfo si;
-	while (read(srv.signal_fd, &si, sizeof si) == sizeof si) {
-		if (si.ssi_signo == SIGHUP)
-			reload();
-		else
-			begin_shutdown();
-	}
+	(void)arg;
+	if (signo == SIGHUP)
+		reload();
+	else
+		begin_shutdown();
 }
 
 /* ---- the lws callback ---- */
@@ -760,14 +737,6 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 			c->http_body = NULL;
 		}
 		break;
-	case LWS_CALLBACK_RAW_RX_FILE: {
-		int fd = lws_get_socket_fd(wsi);
-		if (fd == srv.timer_fd)
-			on_tick();
-		else if (fd == srv.signal_fd)
-			on_signal();
-		break;
-	}
 	case LWS_CALLBACK_EVENT_WAIT_CANCELLED:
 		break;
 	default:
@@ -780,7 +749,7 @@ static const struct lws_protocols protocols[] = {
 	/* First: WebSocket connections without a subprotocol and HTTP land
 	 * here; clients asking for visemed.v1 too. */
 	{"visemed.v1", callback, sizeof(struct conn), 4096, 0, NULL, 0},
-	{"visemed-raw", callback, 0, 0, 0, NULL, 0},
+	{VM_WATCH_PROTOCOL_NAME, vm_watch_callback, 0, 0, 0, NULL, 0},
 	{NULL, NULL, 0, 0, 0, NULL, 0},
 };
 
@@ -853,43 +822,15 @@ static void reload(void)
 			"from each session's next utterance\n");
 }
 
-static int adopt(int fd)
-{
-	lws_sock_file_fd_type u = {.filefd = fd};
-	return lws_adopt_descriptor_vhost(srv.vh, LWS_ADOPT_RAW_FILE_DESC, u, "visemed-raw", NULL)
-		       ? 0
-		       : -1;
-}
-
+/* The clock ticks at 4 x fps, so that a frame leaves within a quarter of
+ * its period of its deadline; the first tick comes before the daemon says it
+ * is ready. */
 static int start_clock(void)
 {
-	srv.timer_fd = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
-	if (srv.timer_fd < 0)
-		return -1;
-	long period = (long)llround(1e9 / (srv.cfg.fps * 4.0));
-	int64_t first = now_ns() + period; /* ticking before we say we are ready */
-	struct itimerspec its = {
-		.it_interval = {.tv_sec = 0, .tv_nsec = period},
-		.it_value = {.tv_sec = first / NS, .tv_nsec = first % NS},
-	};
-	if (timerfd_settime(srv.timer_fd, TFD_TIMER_ABSTIME, &its, NULL) < 0)
-		return -1;
-	srv.tick_period_ns = period;
-	srv.tick_next_ns = first;
-	return adopt(srv.timer_fd);
-}
-
-static int start_signals(void)
-{
-	sigset_t set;
-	sigemptyset(&set);
-	sigaddset(&set, SIGTERM);
-	sigaddset(&set, SIGINT);
-	sigaddset(&set, SIGHUP);
-	srv.signal_fd = signalfd(-1, &set, SFD_NONBLOCK | SFD_CLOEXEC);
-	if (srv.signal_fd < 0)
-		return -1;
-	return adopt(srv.signal_fd);
+	srv.tick_period_ns = llround(1e9 / (srv.cfg.fps * 4.0));
+	srv.tick_next_ns = now_ns() + srv.tick_period_ns;
+	return vm_clock_start(vm_loop_context(srv.loop), srv.vh, srv.tick_next_ns,
+			      srv.tick_period_ns, on_tick, NULL, &srv.clock);
 }
 
 static void write_port_file(void)
@@ -910,46 +851,69 @@ static void lws_log_line(int level, const char *line)
 	fprintf(stderr, "visemed: lws: %s", line);
 }
 
-/* libwebsockets on a libev loop of ours (epoll: the cost of a pass does not
- * grow with the number of connections) when the event-lib plugin loads and
- * VISEMED_EVENT_LOOP is not "poll"; else its own poll() loop. */
-static void create_context(struct lws_context_creation_info *info)
+/* The tick's frames in batches on io_uring when frame_writes asks for it
+ * ("auto": when the build and the kernel have it), else one lws_write()
+ * each.  Returns -1 only when io_uring was required and is not there. */
+static int start_batching(void)
 {
-#ifdef VM_HAVE_LIBEV
-	const char *want = getenv("VISEMED_EVENT_LOOP");
-	struct ev_loop *loop = want && !strcmp(want, "poll") ? NULL
-				: ev_loop_new(EVFLAG_AUTO | EVFLAG_NOSIGMASK);
-	if (loop) {
-		static void *foreign[1];
-		foreign[0] = loop;
-		info->options |= LWS_SERVER_OPTION_LIBEV;
-		info->foreign_loops = foreign;
-		srv.ctx = lws_create_context(info);
-		if (srv.ctx) {
-			srv.ev = loop;
-			return;
-		}
-		ev_loop_destroy(loop);
-		info->options &= ~(uint64_t)LWS_SERVER_OPTION_LIBEV;
-		info->foreign_loops = NULL;
-		fprintf(stderr, "visemed: starting on libev (epoll) failed (no "
-				"libwebsockets-evlib-ev, or the address); trying poll()\n");
+	if (!strcmp(srv.cfg.frame_writes, "send"))
+		return 0;
+	char why[128];
+	int e = vm_sendq_new(SENDQ_BATCH, frame_sent, NULL, &srv.sendq, why, sizeof why);
+	if (e < 0 && !strcmp(srv.cfg.frame_writes, "io_uring")) {
+		fprintf(stderr, "visemed serve: frame_writes \"io_uring\": %s\n", why);
+		return -1;
 	}
-#endif
-	srv.ctx = lws_create_context(info);
+	if (e < 0)
+		fprintf(stderr, "visemed: frames are written one system call each (%s)\n", why);
+	return 0;
 }
 
-/* The tick's frames in batches on io_uring when the build and the kernel
- * have it and VISEMED_IO_URING is not "0"; else one lws_write() each. */
-static void start_batching(void)
+/* The back ends: the event loop and the frame writes as configured (the
+ * clock's and the signals' are the build's, src/daemon/meson.build). */
+static int start_backends(struct lws_context_creation_info *info)
 {
-	const char *want = getenv("VISEMED_IO_URING");
-	if (want && !strcmp(want, "0"))
-		return;
-	char why[128];
-	srv.sendq = vm_sendq_new(SENDQ_BATCH, frame_sent, NULL, why, sizeof why);
-	if (!srv.sendq)
-		fprintf(stderr, "visemed: frames are written one system call each (%s)\n", why);
+	char why[256];
+	if (vm_loop_new(srv.cfg.event_loop, info, &srv.loop, why, sizeof why) < 0) {
+		fprintf(stderr, "visemed serve: %s\n", why);
+		return -1;
+	}
+	int e;
+	srv.vh = lws_get_vhost_by_name(vm_loop_context(srv.loop), "default");
+	if (!srv.vh || (e = start_clock()) < 0 ||
+	    (e = vm_signals_start(srv.vh, on_signal, NULL, &srv.signals)) < 0) {
+		fprintf(stderr, "visemed serve: cannot set up the clock or signals: %s\n",
+			strerror(srv.vh ? -e : EIO));
+		return -1;
+	}
+	if (start_batching() < 0)
+		return -1;
+	fprintf(stderr, "visemed: event loop %s, clock %s, signals %s, frames %s, socket queues %s\n",
+		vm_loop_name(srv.loop), vm_clock_name, vm_signals_name,
+		srv.sendq ? "batched on io_uring" : "one send() each", vm_sockstat_name);
+	return 0;
+}
+
+static int start_capture(void)
+{
+	const struct vm_server_config *cfg = &srv.cfg;
+	if (!cfg->capture.enabled)
+		return 0;
+	char why[256];
+	srv.capture_session = open_session(cfg->capture.session);
+	srv.capture_buf = malloc(CAPTURE_CHUNK * sizeof(float));
+	if (!srv.capture_session || !srv.capture_buf) {
+		fprintf(stderr, "visemed serve: capture: out of memory\n");
+		return -1;
+	}
+	if (vm_capture_new(cfg->capture.device, cfg->capture.sample_rate, cfg->capture.retry_s,
+			   &srv.capture, why, sizeof why) < 0) {
+		fprintf(stderr, "visemed serve: capture: %s\n", why);
+		return -1;
+	}
+	vm_session_start_local(srv.capture_session, cfg->capture.sample_rate, now_ns());
+	vm_metrics.capture_up = 0;
+	return 0;
 }
 
 int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
@@ -960,17 +924,9 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	srv.config_path = config_path;
 	srv.overrides = overrides;
 	srv.overrides_arg = arg;
-	srv.timer_fd = srv.signal_fd = -1;
 	int rc = 1;
 
-	/* Signals go to the signalfd only; block them before any thread
-	 * (PortAudio's) exists so that it inherits the mask. */
-	sigset_t set;
-	sigemptyset(&set);
-	sigaddset(&set, SIGTERM);
-	sigaddset(&set, SIGINT);
-	sigaddset(&set, SIGHUP);
-	pthread_sigmask(SIG_BLOCK, &set, NULL);
+	vm_signals_prepare(); /* before any thread exists */
 	signal(SIGPIPE, SIG_IGN);
 
 	if (load_model(&srv.model, cfg) < 0)
@@ -990,77 +946,27 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_VALIDATE_UTF8;
 	info.fd_limit_per_thread = 0;
 	info.timeout_secs = 10;
-	create_context(&info);
-	if (!srv.ctx) {
-		fprintf(stderr, "visemed serve: cannot listen on %s:%d (in use, or not an address "
-				"of this machine?)\n",
-			cfg->address, cfg->port);
+	if (start_backends(&info) < 0 || start_capture() < 0)
 		goto out;
-	}
-	srv.vh = lws_get_vhost_by_name(srv.ctx, "default");
-	if (!srv.vh || start_clock() < 0 || start_signals() < 0) {
-		fprintf(stderr, "visemed serve: cannot set up the clock or signals: %s\n",
-			strerror(errno));
-		goto out;
-	}
-#ifdef VM_HAVE_PORTAUDIO
-	if (cfg->capture.enabled) {
-		char why[256];
-		srv.capture_session = open_session(cfg->capture.session);
-		srv.capture_buf = malloc(CAPTURE_CHUNK * sizeof(float));
-		srv.capture = vm_capture_new(cfg->capture.device, cfg->capture.sample_rate,
-					     cfg->capture.retry_s, why, sizeof why);
-		if (!srv.capture || !srv.capture_session || !srv.capture_buf) {
-			fprintf(stderr, "visemed serve: capture: %s\n",
-				srv.capture ? "out of memory" : why);
-			goto out;
-		}
-		vm_session_start_local(srv.capture_session, cfg->capture.sample_rate, now_ns());
-		vm_metrics.capture_up = 0;
-	}
-#else
-	if (cfg->capture.enabled) {
-		fprintf(stderr, "visemed serve: this build has no PortAudio; capture unavailable\n");
-		goto out;
-	}
-#endif
-	start_batching();
 	write_port_file();
 	fprintf(stderr, "visemed: serving on %s:%d (WebSocket /v1/sessions/{id}, /healthz, "
 			"/metrics)\n",
 		cfg->address, lws_get_vhost_listen_port(srv.vh));
 	srv.notify = vm_notify_new();
 	vm_notify_ready(srv.notify);
-
-#ifdef VM_HAVE_LIBEV
-	if (srv.ev)
-		ev_run(srv.ev, 0); /* until stop_loop() */
-	else
-#endif
-		while (!srv.stopping || (srv.conns && now_ns() < srv.stop_deadline_ns))
-			if (lws_service(srv.ctx, 0) < 0)
-				break;
+	vm_loop_run(srv.loop); /* until stop_loop() */
 	rc = 0;
 out:
-	if (srv.ctx)
-		lws_context_destroy(srv.ctx);
+	vm_loop_free(srv.loop); /* the context with it */
+	vm_clock_free(srv.clock);
+	vm_signals_free(srv.signals);
 	vm_sendq_free(srv.sendq);
-#ifdef VM_HAVE_LIBEV
-	if (srv.ev)
-		ev_loop_destroy(srv.ev);
-#endif
-#ifdef VM_HAVE_PORTAUDIO
 	vm_capture_free(srv.capture);
 	free(srv.capture_buf);
-#endif
 	for (size_t i = 0; i < srv.n_sessions; i++)
 		vm_session_free(srv.sessions[i]);
 	free(srv.sessions);
 	vm_model_unref(srv.model);
-	if (srv.timer_fd >= 0)
-		close(srv.timer_fd);
-	if (srv.signal_fd >= 0)
-		close(srv.signal_fd);
 	vm_notify_free(srv.notify);
 	if (rc == 0)
 		fprintf(stderr, "visemed: stopped\n");

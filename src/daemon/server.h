@@ -28,6 +28,10 @@ struct vm_server_config {
 		double retry_s;     /* 2 */
 	} capture;
 	char port_file[1024]; /* if set, the bound port is written there */
+	/* Back ends (src/daemon/loop.h, sendq.h): "auto" picks the best one
+	 * this build and this kernel have. */
+	char event_loop[8];   /* "auto", "libev", "poll" */
+	char frame_writes[9]; /* "auto", "io_uring", "send" */
 };
 
 void vm_server_config_init(struct vm_server_config *c);

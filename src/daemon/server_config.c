@@ -25,6 +25,24 @@ void vm_server_config_init(struct vm_server_config *c)
 	snprintf(c->capture.session, sizeof c->capture.session, "mic");
 	c->capture.sample_rate = 16000;
 	c->capture.retry_s = 2;
+	snprintf(c->event_loop, sizeof c->event_loop, "auto");
+	snprintf(c->frame_writes, sizeof c->frame_writes, "auto");
+}
+
+/* obj.key as one of the names in `allowed` (NULL-terminated). */
+static void choice(struct vm_jsonc_ctx *c, const cJSON *obj, const char *key, const char *where,
+		   const char *const *allowed, char *dst, size_t cap)
+{
+	const cJSON *j = cJSON_GetObjectItemCaseSensitive(obj, key);
+	if (!j || cJSON_IsNull(j))
+		return;
+	for (int i = 0; cJSON_IsString(j) && allowed[i]; i++)
+		if (!strcmp(j->valuestring, allowed[i])) {
+			snprintf(dst, cap, "%s", allowed[i]);
+			return;
+		}
+	vm_jsonc_fail(c, "%s.%s: want \"%s\", \"%s\" or \"%s\"", where, key, allowed[0], allowed[1],
+		      allowed[2]);
 }
 
 int vm_server_config_load(const char *path, struct vm_server_config *sc, char *why,
@@ -79,6 +97,12 @@ int vm_server_config_load(const char *path, struct vm_server_config *sc, char *w
 	sc->capture.sample_rate = vm_jsonc_number(&c, cap, "sample_rate", "capture", 8000, 48000,
 					 sc->capture.sample_rate);
 	sc->capture.retry_s = vm_jsonc_number(&c, cap, "retry_s", "capture", 0.1, 3600, sc->capture.retry_s);
+	const cJSON *be = cJSON_GetObjectItemCaseSensitive(root, "backends");
+	static const char *const loops[] = {"auto", "libev", "poll", NULL};
+	static const char *const writes[] = {"auto", "io_uring", "send", NULL};
+	choice(&c, be, "event_loop", "backends", loops, sc->event_loop, sizeof sc->event_loop);
+	choice(&c, be, "frame_writes", "backends", writes, sc->frame_writes,
+	       sizeof sc->frame_writes);
 	cJSON_Delete(root);
 	if (c.failed) {
 		snprintf(why, why_len, "%s: %s", path, inner);

@@ -1,4 +1,4 @@
-/* visemed — batched socket writes on io_uring (see sendq.h). */
+/* visemed — the io_uring back end of batched frame writes (see sendq.h). */
 #include <errno.h>
 #include <stdio.h>
 #include <stdint.h>
@@ -8,7 +8,6 @@
 
 #include "sendq.h"
 
-#ifdef VM_HAVE_URING
 #include <liburing.h>
 
 struct vm_sendq {
@@ -19,19 +18,19 @@ struct vm_sendq {
 	unsigned long long syscalls;
 };
 
-struct vm_sendq *vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, char *why,
-			      size_t why_len)
+int vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, struct vm_sendq **out,
+		 char *why, size_t why_len)
 {
 	struct vm_sendq *q = calloc(1, sizeof *q);
 	if (!q) {
 		snprintf(why, why_len, "out of memory");
-		return NULL;
+		return -ENOMEM;
 	}
 	int rc = io_uring_queue_init(entries, &q->ring, 0);
 	if (rc < 0) {
 		snprintf(why, why_len, "io_uring: %s", strerror(-rc));
 		free(q);
-		return NULL;
+		return rc;
 	}
 	struct io_uring_probe *p = io_uring_get_probe_ring(&q->ring);
 	bool can_send = p && io_uring_opcode_supported(p, IORING_OP_SEND);
@@ -40,11 +39,12 @@ struct vm_sendq *vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg
 		snprintf(why, why_len, "io_uring: this kernel has no IORING_OP_SEND");
 		io_uring_queue_exit(&q->ring);
 		free(q);
-		return NULL;
+		return -ENOSYS;
 	}
 	q->done = done;
 	q->arg = arg;
-	return q;
+	*out = q;
+	return 0;
 }
 
 void vm_sendq_free(struct vm_sendq *q)
@@ -134,39 +134,3 @@ unsigned long long vm_sendq_syscalls(const struct vm_sendq *q)
 {
 	return q->syscalls;
 }
-
-#else /* built without liburing: the caller writes each frame itself */
-
-struct vm_sendq {
-	unsigned long long syscalls;
-};
-
-struct vm_sendq *vm_sendq_new(unsigned entries, vm_sendq_done_fn done, void *arg, char *why,
-			      size_t why_len)
-{
-	(void)entries, (void)done, (void)arg;
-	snprintf(why, why_len, "built without liburing");
-	return NULL;
-}
-
-void vm_sendq_free(struct vm_sendq *q)
-{
-	(void)q;
-}
-
-void vm_sendq_add(struct vm_sendq *q, int fd, const void *buf, size_t len, void *tag)
-{
-	(void)q, (void)fd, (void)buf, (void)len, (void)tag;
-}
-
-void vm_sendq_flush(struct vm_sendq *q)
-{
-	(void)q;
-}
-
-unsigned long long vm_sendq_syscalls(const struct vm_sendq *q)
-{
-	return q->syscalls;
-}
-
-#endif

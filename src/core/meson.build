@@ -10,6 +10,7 @@ default_model_c = custom_target('default-model',
 core_sources = files(
   'analyser.c',    # audio -> pitch/intensity track (facade)
   'pitch.c',       #   Boersma autocorrelation + fixed-lag path finder
+  'fft_fftw.c',    #   its real FFT (fft.h) on FFTW
   'intensity.c',   #   Praat-style intensity
   'table_cache.c', #   tables shared per (rate, pitch floor)
   'phoneme.c',     # symbols in five alphabets -> phone inventory

@@ -24,11 +24,11 @@
  * the chosen candidate is then refined by maximising a windowed-sinc
  * interpolation of the autocorrelation (Praat refines every candidate).
  */
-#include <fftw3.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "fft.h"
 #include "pitch.h"
 #include "table_cache.h"
 
@@ -69,7 +69,7 @@ struct vm_pitch {
 	const float *window_r; /* normalised window autocorrelation, 0..ixmax (tab) */
 	float *frame;   /* nfft, FFT input (tab: shared with the thread's analysers) */
 	float *ac;      /* nfft, inverse FFT output (tab) */
-	fftwf_complex *spec;
+	struct vm_fft_cpx *spec;
 	float *x;       /* N, raw window when it wraps around the ring (tab) */
 	double *score;  /* maxc: scores of the candidates being listed (tab) */
 	/* sinc interpolation: tap j's sign (-1)^j, and (-1)^j cos / (-1)^j sin
@@ -114,19 +114,19 @@ static void *xcalloc(size_t n, size_t size, int *failed)
  * finished before the next starts).  Shared, the arrays stay in the cache
  * when hundreds of sessions analyse one after the other: measured 5-18 %
  * faster with 1000 analysers (bench-sessions).  The list is guarded by a
- * mutex taken only by vm_pitch_new() and vm_pitch_free(); FFTW's planner is
- * called under it too. */
+ * mutex taken only by vm_pitch_new() and vm_pitch_free(); the FFT's plans
+ * are made under it too (FFTW's planner is not thread-safe). */
 struct pitch_tables {
 	struct vm_shared shared; /* first: the cache's entry and key */
 	float *fir;       /* 2K + 1 */
 	size_t *tap_at;   /* 2K + 1: (t % D) * phase_len + t / D, t = 2K - k */
 	float *window;    /* N */
 	float *window_r;  /* ixmax + 1 */
-	fftwf_plan fwd, inv;
+	struct vm_fft *fft; /* real FFT of nfft points */
 	/* scratch of the thread's analysers: FFT input (nfft; zero from N on,
-	 * which the r2c transform preserves), output (nfft), spectrum */
+	 * which the forward transform preserves), output (nfft), spectrum */
 	float *frame, *ac;
-	fftwf_complex *spec;
+	struct vm_fft_cpx *spec;
 	/* more scratch of the thread's analysers: the decimation's polyphase
 	 * input (phase_len * D), a wrapped window (N), candidate scores (as
 	 * many as the largest pitch ceiling allows) */
@@ -140,15 +140,15 @@ struct pitch_tables {
 /* ac = autocorrelation of frame, through the power spectrum (spec is
  * scratch). */
 static void autocorrelate_with(const struct pitch_tables *t, int nfft, float *frame,
-			       fftwf_complex *spec, float *ac)
+			       struct vm_fft_cpx *spec, float *ac)
 {
-	fftwf_execute_dft_r2c(t->fwd, frame, spec);
+	vm_fft_forward(t->fft, frame, spec);
 	for (int i = 0; i <= nfft / 2; i++) {
-		float re = spec[i][0], im = spec[i][1];
-		spec[i][0] = re * re + im * im;
-		spec[i][1] = 0.0f;
+		float re = spec[i].re, im = spec[i].im;
+		spec[i].re = re * re + im * im;
+		spec[i].im = 0.0f;
 	}
-	fftwf_execute_dft_c2r(t->inv, spec, ac);
+	vm_fft_inverse(t->fft, spec, ac);
 }
 
 /* p->ac = autocorrelation of p->frame. */
@@ -160,17 +160,14 @@ static void autocorrelate(struct vm_pitch *p)
 static void tables_destroy(struct vm_shared *e)
 {
 	struct pitch_tables *t = (struct pitch_tables *)e;
-	if (t->fwd)
-		fftwf_destroy_plan(t->fwd);
-	if (t->inv)
-		fftwf_destroy_plan(t->inv);
+	vm_fft_free(t->fft);
 	free(t->fir);
 	free(t->tap_at);
 	free(t->window);
 	free(t->window_r);
-	fftwf_free(t->frame);
-	fftwf_free(t->ac);
-	fftwf_free(t->spec);
+	vm_fft_array_free(t->frame);
+	vm_fft_array_free(t->ac);
+	vm_fft_array_free(t->spec);
 	free(t->feed_x);
 	free(t->x);
 	free(t->score);
@@ -206,15 +203,13 @@ static struct vm_shared *tables_create(double sample_rate_hz, double f0_min_hz, 
 		t->taper_c[j] = sg * cos(j * M_PI / SINC_HALF);
 		t->taper_s[j] = sg * sin(j * M_PI / SINC_HALF);
 	}
-	float *frame = t->frame = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
-	float *ac = t->ac = fftwf_malloc(sizeof(float) * (size_t)p->nfft);
-	fftwf_complex *spec = t->spec =
-		fftwf_malloc(sizeof(fftwf_complex) * (size_t)(p->nfft / 2 + 1));
+	float *frame = t->frame = vm_fft_array_alloc(sizeof(float) * (size_t)p->nfft);
+	float *ac = t->ac = vm_fft_array_alloc(sizeof(float) * (size_t)p->nfft);
+	struct vm_fft_cpx *spec = t->spec =
+		vm_fft_array_alloc(sizeof(struct vm_fft_cpx) * (size_t)(p->nfft / 2 + 1));
 	if (failed || !frame || !ac || !spec)
 		goto fail;
-	t->fwd = fftwf_plan_dft_r2c_1d(p->nfft, frame, spec, FFTW_ESTIMATE);
-	t->inv = fftwf_plan_dft_c2r_1d(p->nfft, spec, ac, FFTW_ESTIMATE);
-	if (!t->fwd || !t->inv)
+	if (vm_fft_new(p->nfft, &t->fft) < 0)
 		goto fail;
 
 	/* Decimation filter: Blackman-windowed sinc, cut-off at 90 % of the new

@@ -11,7 +11,14 @@ add_project_arguments(cc.get_supported_arguments(
   '-Wformat=2', '-Wvla', '-Wimplicit-fallthrough'), language: 'c')
 
 m_dep = cc.find_library('m')
-fftw_dep = dependency('fftw3f')
+# The real FFT under the pitch stage (src/core/fft.h), one back end per build:
+# FFTW (GPL-2+) by default, or KissFFT (BSD-3-Clause) for a library that
+# stays under permissive licences (README.md, "Dependencies and why").
+fft_backend = {
+  'fftw': {'dep': 'fftw3f', 'source': 'fft_fftw.c'},
+  'kissfft': {'dep': 'kissfft-float', 'source': 'fft_kiss.c'},
+}[get_option('fft')]
+fft_dep = dependency(fft_backend['dep'])
 cjson_dep = dependency('libcjson')
 sndfile_dep = dependency('sndfile')
 threads_dep = dependency('threads')

@@ -10,7 +10,7 @@ default_model_c = custom_target('default-model',
 core_sources = files(
   'analyser.c',    # audio -> pitch/intensity track (facade)
   'pitch.c',       #   Boersma autocorrelation + fixed-lag path finder
-  'fft_fftw.c',    #   its real FFT (fft.h) on FFTW
+  fft_backend['source'], # its real FFT: fft_fftw.c or fft_kiss.c (option fft)
   'intensity.c',   #   Praat-style intensity
   'table_cache.c', #   tables shared per (rate, pitch floor)
   'phoneme.c',     # symbols in five alphabets -> phone inventory
@@ -23,7 +23,7 @@ core_sources = files(
   'pipeline.c',    # analyser + scheduler + encoder, as render and sessions run them
   'version.c',
 )
-core_deps = [m_dep, fftw_dep, cjson_dep, threads_dep] # threads: the table cache's mutex
+core_deps = [m_dep, fft_dep, cjson_dep, threads_dep] # threads: the table cache's mutex
 
 libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
   include_directories: [public_inc, util_inc],

@@ -13,6 +13,7 @@
  *
  *     meson setup build examples && meson compile -C build
  */
+#include <errno.h>
 #include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
@@ -57,7 +58,7 @@ static struct phoneme *read_phonemes(const char *path, size_t *n)
 {
 	FILE *f = fopen(path, "r");
 	if (!f) {
-		fprintf(stderr, "render_frames: %s: cannot open\n", path);
+		fprintf(stderr, "render_frames: %s: cannot open: %s\n", path, strerror(errno));
 		return NULL;
 	}
 	struct phoneme *list = NULL;

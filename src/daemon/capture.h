@@ -1,8 +1,8 @@
 /* visemed — live audio capture from a PortAudio input.
  *
- * PortAudio runs in a capture process of its own (src/capture.c says why):
+ * PortAudio runs in a capture process of its own (capture.c says why):
  * its callback only copies samples into a lock-free SPSC ring
- * (visemed/ring.h), the process passes them on through a pipe, and the main
+ * (ring.h), the process passes them on through a pipe, and the main
  * thread reads that pipe without blocking in vm_capture_poll().  A missing
  * device, one that fails to open, or one that stops delivering is logged
  * once and retried every retry_s; the rest of the daemon never waits for

@@ -1,6 +1,6 @@
 /* visemed — the daemon's transport: libwebsockets, the pacing clock,
  * signals, HTTP health and metrics, capture.  Protocol logic lives in
- * src/session.c; this file moves bytes and time.
+ * src/session/session.c; this file moves bytes and time.
  *
  * Everything runs on the main thread inside the event loop (loop.h): the
  * pacing clock (clock.h) ticks at 4 x fps on a CLOCK_MONOTONIC grid, and each
@@ -788,6 +788,10 @@ static void reload(void)
 	    strcmp(c.capture.device, srv.cfg.capture.device) ||
 	    c.capture.sample_rate != srv.cfg.capture.sample_rate)
 		fprintf(stderr, "visemed: reload: capture settings need a restart\n");
+	if (strcmp(c.event_loop, srv.cfg.event_loop) || strcmp(c.frame_writes, srv.cfg.frame_writes))
+		fprintf(stderr, "visemed: reload: backends need a restart\n");
+	snprintf(c.event_loop, sizeof c.event_loop, "%s", srv.cfg.event_loop);
+	snprintf(c.frame_writes, sizeof c.frame_writes, "%s", srv.cfg.frame_writes);
 	if (c.fps != srv.cfg.fps) {
 		fprintf(stderr, "visemed: reload: fps needs a restart\n");
 		c.fps = srv.cfg.fps;

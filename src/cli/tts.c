@@ -1,9 +1,11 @@
 /* visemed — espeak-ng as a phoneme source (see tts.h). */
-#include <espeak-ng/speak_lib.h>
+#include <errno.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include <espeak-ng/speak_lib.h>
 
 #include "tts.h"
 
@@ -82,7 +84,7 @@ int vm_tts_speak(const char *text, const struct vm_tts_opts *o, struct vm_tts_re
 			snprintf(why, why_len, "espeak-ng failed to initialise (is espeak-ng-data "
 					       "installed?)");
 			rate = 0;
-			return -1;
+			return -EIO;
 		}
 	}
 	const char *p = text;
@@ -90,13 +92,13 @@ int vm_tts_speak(const char *text, const struct vm_tts_opts *o, struct vm_tts_re
 		p++;
 	if (!*p) {
 		snprintf(why, why_len, "nothing to say: the text is empty");
-		return -1;
+		return -EINVAL;
 	}
 	const char *voice = o->voice ? o->voice : "en";
 	if (espeak_SetVoiceByName(voice) != EE_OK) {
 		snprintf(why, why_len, "espeak-ng has no voice '%s' (espeak-ng --voices lists them)",
 			 voice);
-		return -1;
+		return -ENOENT;
 	}
 	if (o->pitch >= 0)
 		espeak_SetParameter(espeakPITCH, o->pitch, 0);
@@ -120,7 +122,7 @@ int vm_tts_speak(const char *text, const struct vm_tts_opts *o, struct vm_tts_re
 		free(c.samples);
 		free(c.ph);
 		free(c.ph_sample);
-		return -1;
+		return c.oom ? -ENOMEM : -EINVAL;
 	}
 	bool speech = false;
 	for (size_t i = 0; i < c.n_ph && !speech; i++)
@@ -130,7 +132,7 @@ int vm_tts_speak(const char *text, const struct vm_tts_opts *o, struct vm_tts_re
 		free(c.samples);
 		free(c.ph);
 		free(c.ph_sample);
-		return -1;
+		return -EINVAL;
 	}
 	/* Intervals from consecutive positions. */
 	for (size_t i = 0; i < c.n_ph; i++) {

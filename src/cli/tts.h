@@ -31,9 +31,9 @@ struct vm_tts_result {
  * to the next one's.  espeak-ng stamps a voiceless stop (p, t, k) at its
  * release, after the closure; since the lips or tongue close during that
  * closure, the boundary before such a stop is moved back by the closure
- * time (50 ms, at most half of the previous phoneme).  Returns 0, or -1
- * with a one-line reason.  Main thread only; espeak-ng is initialised once
- * per process. */
+ * time (50 ms, at most half of the previous phoneme).  Returns 0, or a
+ * negative errno with a one-line reason.  Main thread only; espeak-ng is
+ * initialised once per process. */
 int vm_tts_speak(const char *text, const struct vm_tts_opts *o, struct vm_tts_result *out,
 		 char *why, size_t why_len);
 void vm_tts_result_free(struct vm_tts_result *r);

@@ -54,13 +54,6 @@ static inline uint32_t vm_ring_write(struct vm_ring *r, const float *x, uint32_t
 	return k;
 }
 
-/* Consumer: samples available to read. */
-static inline uint32_t vm_ring_available(struct vm_ring *r)
-{
-	uint32_t w = atomic_load_explicit(&r->write, memory_order_acquire);
-	return w - atomic_load_explicit(&r->read, memory_order_relaxed);
-}
-
 /* Consumer: takes up to n samples; returns how many. */
 static inline uint32_t vm_ring_read(struct vm_ring *r, float *x, uint32_t n)
 {

@@ -1,14 +1,33 @@
 cmocka_dep = dependency('cmocka')
-wrap_args = ['-Wl,--wrap=malloc', '-Wl,--wrap=calloc', '-Wl,--wrap=realloc',
-             '-Wl,--wrap=fftwf_malloc', '-Wl,--wrap=pthread_mutex_lock']
-alloc_count = static_library('alloc-count', 'alloc_count.c', dependencies: threads_dep)
+dl_dep = dependency('dl')
 tap_env = ['CMOCKA_MESSAGE_OUTPUT=TAP']
+
+# The counter of the real-time tests (alloc_count.h) is preloaded, not linked:
+# only a library ahead of libc in the search order sees libc's own
+# allocations (alloc_preload.c says why, and what it does under ASan).
+alloc_preload = shared_library('alloc-preload', 'alloc_preload.c',
+  dependencies: [threads_dep, dl_dep], install: false)
+alloc_count = static_library('alloc-count', 'alloc_count.c', dependencies: [cmocka_dep, dl_dep])
+rt_env = environment({'CMOCKA_MESSAGE_OUTPUT': 'TAP', 'LD_PRELOAD': alloc_preload.full_path()})
+if get_option('b_sanitize').contains('address')
+  # ASan refuses to start unless its runtime is the first library; the
+  # counter, which defines no allocator there, goes ahead of it.
+  rt_env.append('ASAN_OPTIONS', 'verify_asan_link_order=0', separator: ':')
+endif
+
+# FFTW's allocator is counted by name (the fftw back end's); the self-test
+# checks that when FFTW is there, whichever back end this build uses.
+fftw_test_dep = dependency('fftw3f', required: false)
+test('alloc-count',
+  executable('test-alloc-count', 'test_alloc_count.c',
+    dependencies: [cmocka_dep, threads_dep, fftw_test_dep], link_with: alloc_count,
+    c_args: fftw_test_dep.found() ? ['-DVM_TEST_FFTW=1'] : []),
+  protocol: 'tap', env: rt_env, depends: alloc_preload)
 
 test('analyser',
   executable('test-analyser', 'test_analyser.c',
-    dependencies: [core_dep, cmocka_dep, threads_dep],
-    link_with: alloc_count, link_args: wrap_args),
-  protocol: 'tap', env: tap_env, timeout: 120)
+    dependencies: [core_dep, cmocka_dep, threads_dep], link_with: alloc_count),
+  protocol: 'tap', env: rt_env, depends: alloc_preload, timeout: 120)
 
 # Integration tests in Python: Debian's interpreter, where python3-websockets
 # lives, whatever python3 comes first on PATH.
@@ -23,18 +42,16 @@ test('phoneme',
 
 test('model',
   executable('test-model', 'test_model.c',
-    dependencies: [core_dep, cmocka_dep, threads_dep],
-    link_with: alloc_count, link_args: wrap_args),
-  protocol: 'tap', env: tap_env, timeout: 120)
+    dependencies: [core_dep, cmocka_dep, threads_dep], link_with: alloc_count),
+  protocol: 'tap', env: rt_env, depends: alloc_preload, timeout: 120)
 
 test('cli-render', python, args: [files('test_cli_render.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
 
 test('session',
   executable('test-session', 'test_session.c',
-    dependencies: [session_dep, cmocka_dep, threads_dep],
-    link_with: alloc_count, link_args: wrap_args),
-  protocol: 'tap', env: tap_env, timeout: 120)
+    dependencies: [session_dep, cmocka_dep, threads_dep], link_with: alloc_count),
+  protocol: 'tap', env: rt_env, depends: alloc_preload, timeout: 120)
 
 test('serve', python, args: [files('test_serve.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)

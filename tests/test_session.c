@@ -38,7 +38,11 @@ static void fake_send(void *conn, const char *msg, size_t len, enum vm_send_kind
 	bool is_frame = kind != VM_SEND_CONTROL;
 	if (f->n == MAXMSG)
 		return;
+	/* The copy stands in for the transport's buffer, which is not the
+	 * session's allocation: the real-time tests leave it out. */
+	alloc_count_suspend();
 	f->msgs[f->n] = strndup(msg, len);
+	alloc_count_resume();
 	f->is_frame[f->n++] = is_frame;
 }
 
@@ -393,8 +397,8 @@ static void test_realtime_pacing(void **state)
 		produced += n;
 	}
 	struct alloc_counts ac = alloc_count_stop();
-	/* pacing and frames allocate nothing (the fake transport's strndup
-	 * allocates inside libc, out of the wrapper's sight) */
+	/* pacing and frames allocate nothing, inside libc neither (the fake
+	 * transport's copies are left out: fake_send) */
 	assert_int_equal(ac.allocs, 0);
 	assert_int_equal(ac.locks, 0);
 	assert_int_equal(produced, 60);

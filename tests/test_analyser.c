@@ -133,18 +133,27 @@ static void test_silence_and_noise_unvoiced(void **state)
 static void test_sine_intensity(void **state)
 {
 	const double amps[] = {1.0, 0.5, 0.1, 0.01};
+	const double rate = 16000, seconds = 1.0, edge = 0.05;
+	/* a frame every 10 ms between the edges: an empty or short track must
+	 * not pass for a right one */
+	const double want = (seconds - 2 * edge) / 0.01;
 	for (int k = 0; k < 4; k++) {
-		float *x = sig_sine(16000, 1.0, 440, amps[k]);
-		struct track t = analyse(16000, x, 16000, 0);
+		float *x = sig_sine(rate, seconds, 440, amps[k]);
+		struct track t = analyse(rate, x, (size_t)(rate * seconds), 0);
 		double expect = 10.0 * log10(amps[k] * amps[k] / 2.0 / 4e-10);
+		size_t checked = 0;
 		for (size_t i = 0; i < t.n; i++) {
 			/* frames whose 85 ms window lies inside the tone */
-			if (t.f[i].time_s < 0.05 || t.f[i].time_s > 0.95)
+			if (t.f[i].time_s < edge || t.f[i].time_s > seconds - edge)
 				continue;
+			checked++;
 			if (fabs(t.f[i].intensity_db - expect) > 0.5)
 				fail_msg("amp %.2f at %.3f s: %.3f dB, expected %.3f", amps[k],
 					 t.f[i].time_s, t.f[i].intensity_db, expect);
 		}
+		if (fabs((double)checked - want) > 1.0)
+			fail_msg("amp %.2f: %zu frames between %.2f and %.2f s, expected %.0f",
+				 amps[k], checked, edge, seconds - edge, want);
 		free(t.f);
 		free(x);
 	}

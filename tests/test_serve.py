@@ -1756,6 +1756,71 @@ def test_sighup_raise_max_sessions():
         arun(main(d))
 
 
+async def reload_with(d, config):
+    """Writes the config, sends SIGHUP and waits for the daemon to say it
+    reloaded (not merely that it got the signal: "reload failed" is not
+    "reloaded")."""
+    d.write_config(config)
+    off = len(d.stderr())
+    d.proc.send_signal(signal.SIGHUP)
+    return await d.await_log("visemed: reloaded", after=off, timeout=5)
+
+
+def test_sighup_twenty_reloads():
+    """Twenty SIGHUPs in a row, each after a new lookahead_ms: every one is
+    applied (the ready of a session started after it reports it), and an
+    utterance started before them keeps its lookahead to its end (its frames
+    are render's at the old lookahead, in order)."""
+    sp = speech("long")  # 8.3 s: the reloads take well under a second
+    want = sp.render()
+    news = [200 + k for k in range(20)]
+    # the lookahead shows in the frames: had it changed under the utterance,
+    # the comparison with render below would see it
+    assert frame_diff(want, sp.render("--lookahead", str(news[-1]))) > 0.01
+
+    async def main(d):
+        p = await Client.open(d.url("before"), "before")
+        # all the audio at once: render's frames exactly (audio streamed at
+        # real time may come late on a loaded machine; more than the
+        # analyser's history ahead, "longer", would not be render's either)
+        ready = await utterance(p, sp, "realtime")
+        assert ready["lookahead_ms"] == LOOKAHEAD_MS, ready
+        await p.wait_frames(10, timeout=15)
+        frames_before = len(p.frames())
+        t0 = time.monotonic()
+        got = []
+        for k, ms in enumerate(news):
+            await reload_with(d, {"lookahead_ms": ms})
+            c = await Client.open(d.url(f"after-{k}"), f"after-{k}")
+            await c.send(start_msg(sp.rate, "asap"))
+            got.append((await c.next("ready"))["lookahead_ms"])
+            await c.send({"type": "end"})
+            e = await c.next("ended")
+            assert e["frames"] == 0 and e["reason"] == "end", e
+            await c.close()
+        dt = time.monotonic() - t0
+        assert got == news, f"lookahead_ms after each reload {got}, written {news}"
+        assert d.stderr().count("visemed: reloaded") == len(news), d.stderr()[-2000:]
+        # the old utterance ran on throughout
+        assert not p.of("ended"), f"the utterance ended within the {dt:.1f} s of reloads"
+        during = len(p.frames()) - frames_before
+        assert during >= 0.5 * dt * FPS, (during, dt)
+        ended = await p.next("ended", timeout=40)
+        fp = p.frames()
+        missing = assert_seq(fp, "the utterance across the reloads", d.loss_ok(),
+                             count=len(want))
+        assert_same_frames(fp, want, "the utterance across the reloads")
+        assert_ended(ended, fp, d, "the utterance across the reloads")
+        note(f"20 reloads in {dt:.2f} s, all applied (lookahead_ms {got[0]}..{got[-1]}); the "
+             f"utterance started before them: ready {ready['lookahead_ms']} ms, {during} "
+             f"frames during the reloads, {len(fp)} of {len(want)} in all ({missing} missed "
+             f"ticks), equal to render at {LOOKAHEAD_MS} ms")
+        await p.close()
+
+    with Daemon({}) as d:
+        arun(main(d))
+
+
 # ---------------------------------------------------------------------------
 # 10. Idle timeout
 
@@ -1879,7 +1944,8 @@ TESTS = [test_http_healthz_metrics_404, test_realtime_frame_rate_and_order,
          test_error_burst_every_message_answered, test_limits_sessions_clients_paths,
          test_phoneme_queue_limit, test_stalled_client, test_slow_reader_gets_a_whole_stream,
          test_sigterm_closes_clients_and_exits,
-         test_sighup_reload, test_sighup_raise_max_sessions, test_idle_timeout,
+         test_sighup_reload, test_sighup_raise_max_sessions, test_sighup_twenty_reloads,
+         test_idle_timeout,
          test_emotion_changes_later_frames]
 
 

@@ -1821,6 +1821,76 @@ def test_sighup_twenty_reloads():
         arun(main(d))
 
 
+def test_sighup_limit_below_open_sessions():
+    """max_sessions lowered below the number of sessions open, raised but
+    still below it, then above it, each by SIGHUP: every session keeps
+    working, new ones open only once there is room.  (The session array
+    once followed the limit down: raised again to fewer places than open
+    sessions, it was reallocated too small, a heap overflow.)"""
+    sp, hello = speech("train"), speech("hello")
+    want, want_hello = sp.render(), hello.render()
+
+    async def asap_utterance(c):
+        await utterance(c, hello, "asap")
+        e = await c.next("ended", timeout=20)
+        assert e["frames"] == len(want_hello), (c.name, e)
+        return e
+
+    async def refused(d, name):
+        x = await Client.open(d.url(name), name)
+        await x.error("too_many_sessions", fatal=True)
+        await x.wait_closed(5)
+
+    async def main(d):
+        p = await Client.open(d.url("s0"), "s0")
+        idle = [await Client.open(d.url(f"s{i}"), f"s{i}") for i in range(1, 4)]
+        await utterance(p, sp, "realtime")
+        await p.wait_frames(10, timeout=15)
+        assert d.metrics()["visemed_sessions"] == 4
+        watchers = []
+        for limit in (1, 2):
+            line = await reload_with(d, {"limits": {"max_sessions": limit}})
+            note(f"4 sessions open, max_sessions {limit}: {line.strip()!r}")
+            assert d.alive()
+            await refused(d, f"new-{limit}")
+            # the sessions above the limit: a client joins one, each speaks
+            w = await Client.open(d.url("s0"), f"s0-watcher-{limit}")
+            watchers.append(w)
+            n = len(p.frames())
+            await p.wait_frames(n + 20, timeout=10)
+            await w.wait_frames(10, timeout=10)
+            await asyncio.gather(*(asap_utterance(c) for c in idle))
+
+        await reload_with(d, {"limits": {"max_sessions": 8}})
+        assert d.alive()
+        new = [await Client.open(d.url(f"n{i}"), f"n{i}") for i in range(4)]
+        await asyncio.gather(*(asap_utterance(c) for c in idle + new))
+        await refused(d, "new-8")
+        m = d.metrics()
+        assert m["visemed_sessions"] == 8, m["visemed_sessions"]
+
+        ended = await p.next("ended", timeout=30)
+        fp = p.frames()
+        assert_seq(fp, "s0 across the limits", d.loss_ok(), count=len(want))
+        assert_same_frames(fp, want, "s0 across the limits")
+        assert_ended(ended, fp, d, "s0 across the limits")
+        for w in watchers:
+            await w.next("ended", timeout=10)
+            wf = w.frames()
+            first = wf[0]["seq"]
+            assert_seq(wf, w.name, d.loss_ok(), first=first, count=len(want) - first)
+            assert_same_frames(wf, want, w.name)
+        assert d.http("/healthz")[0] == 200
+        note(f"max_sessions 4 -> 1 -> 2 -> 8 with 4 open: s0 {len(fp)} of {len(want)} frames, "
+             f"watchers joined over the limit {[len(w.frames()) for w in watchers]}, "
+             f"{3 * 3 + 4} asap utterances whole, 4 new sessions, the 9th refused")
+        for c in [p] + watchers + idle + new:
+            await c.close()
+
+    with Daemon({"limits": {"max_sessions": 4}}) as d:
+        arun(main(d))
+
+
 # ---------------------------------------------------------------------------
 # 10. Idle timeout
 
@@ -1945,7 +2015,7 @@ TESTS = [test_http_healthz_metrics_404, test_realtime_frame_rate_and_order,
          test_phoneme_queue_limit, test_stalled_client, test_slow_reader_gets_a_whole_stream,
          test_sigterm_closes_clients_and_exits,
          test_sighup_reload, test_sighup_raise_max_sessions, test_sighup_twenty_reloads,
-         test_idle_timeout,
+         test_sighup_limit_below_open_sessions, test_idle_timeout,
          test_emotion_changes_later_frames]
 
 

@@ -45,6 +45,12 @@ test('model',
     dependencies: [core_dep, cmocka_dep, threads_dep], link_with: alloc_count),
   protocol: 'tap', env: rt_env, depends: alloc_preload, timeout: 120)
 
+test('pipeline',
+  executable('test-pipeline', 'test_pipeline.c',
+    dependencies: [core_dep, cmocka_dep, cjson_dep], link_with: alloc_count,
+    c_args: '-DVM_TEST_VERSION="@0@"'.format(meson.project_version())),
+  protocol: 'tap', env: rt_env, depends: alloc_preload)
+
 test('cli-render', python, args: [files('test_cli_render.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
 
@@ -53,8 +59,14 @@ test('session',
     dependencies: [session_dep, cmocka_dep, threads_dep], link_with: alloc_count),
   protocol: 'tap', env: rt_env, depends: alloc_preload, timeout: 120)
 
-test('serve', python, args: [files('test_serve.py')],
-  env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+# The daemon's tests, in the builds that have it; capture also needs
+# PortAudio, and `visemed say` for its speech.
+if lws_dep.found()
+  test('serve', python, args: [files('test_serve.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+endif
 
-test('capture', python, args: [files('test_capture.py')],
-  env: cli_env, protocol: 'tap', depends: visemed, timeout: 240)
+if lws_dep.found() and portaudio_dep.found() and espeak_dep.found()
+  test('capture', python, args: [files('test_capture.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 240)
+endif

@@ -1,10 +1,17 @@
 """A minimal TAP producer for the Python integration tests.
 
 Each test is a function; a failing assertion or exception marks it
-`not ok` with the reason as a TAP comment, and the run goes on.
+`not ok` with the reason as a TAP comment, and the run goes on.  A test that
+cannot run in this build (a feature it needs was not built) raises Skip: it
+is reported `ok ... # SKIP reason`, which the tally counts as skipped, never
+as passed.
 """
 import sys
 import traceback
+
+
+class Skip(Exception):
+    """Raised by a test that this build cannot run; the message says why."""
 
 
 def run(tests):
@@ -15,6 +22,8 @@ def run(tests):
         try:
             t()
             print(f"ok {i} - {t.__name__}", flush=True)
+        except Skip as e:
+            print(f"ok {i} - {t.__name__} # SKIP {e}", flush=True)
         except Exception as e:  # noqa: BLE001 - every failure is reported
             failed += 1
             print(f"not ok {i} - {t.__name__}", flush=True)

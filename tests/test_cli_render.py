@@ -32,6 +32,10 @@ def run(*args):
     return subprocess.run([VISEMED, *args], capture_output=True, text=True, timeout=60)
 
 
+# `visemed say` exists in builds with espeak-ng (meson feature espeak)
+HAVE_SAY = "\n  say " in run("--help").stdout
+
+
 def path(name):
     return os.path.join(TMP, name)
 
@@ -92,6 +96,8 @@ def say(text, name, *opts):
     rows, dir)."""
     d = path(name)
     shutil.rmtree(d, ignore_errors=True)
+    if not HAVE_SAY:
+        raise tap.Skip("this build has no visemed say (no espeak-ng)")
     r = run("say", text, "-o", d, *opts)
     assert r.returncode == 0, f"say {opts} exit {r.returncode}: {r.stderr}"
     with open(os.path.join(d, "phonemes.jsonl")) as f:
@@ -479,7 +485,7 @@ def test_clip_stats_and_voice_profiles_on_tts():
 
 
 def test_weights_in_range_and_smooth():
-    assert len(ALL_OUTPUTS) >= 20, len(ALL_OUTPUTS)
+    assert len(ALL_OUTPUTS) >= (20 if HAVE_SAY else 10), len(ALL_OUTPUTS)
     worst = {}  # lookahead 0 or not -> (change, where)
     for what, header, rows in ALL_OUTPUTS:
         for row in rows:
@@ -604,6 +610,8 @@ def test_warnings():
 
 
 def test_say_cli():
+    if not HAVE_SAY:
+        raise tap.Skip("this build has no visemed say (no espeak-ng)")
     failures = []
 
     def check(ok, what):

@@ -30,6 +30,9 @@
  * Real-time safety: all memory is allocated in vm_analyser_new().  The
  * functions marked [RT] never allocate, lock, log or do I/O, and take time
  * bounded by the number of samples and frames involved.
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_ANALYSER_H
 #define VISEMED_ANALYSER_H

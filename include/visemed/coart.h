@@ -18,6 +18,9 @@
  * parameter c by transition class, the rate factor for fast speech).
  *
  * All functions are allocation-free.  [RT]
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_COART_H
 #define VISEMED_COART_H

@@ -5,6 +5,9 @@
  *
  * Each writes into the caller's buffer, NUL-terminated, and returns the
  * length written or -ENOSPC when cap is too small.  Allocation-free.  [RT]
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_ENCODE_H
 #define VISEMED_ENCODE_H

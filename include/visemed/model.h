@@ -8,6 +8,9 @@
  * is immutable once loaded: pipelines share one model through its reference
  * count (vm_model_ref), so a daemon may load a new one at any time while
  * utterances finish on the old.
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_MODEL_H
 #define VISEMED_MODEL_H

@@ -7,6 +7,9 @@
  * co-articulation rules work on these phones and their classes only.
  *
  * All functions are pure, allocation-free and thread-safe.  [RT]
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_PHONEME_H
 #define VISEMED_PHONEME_H

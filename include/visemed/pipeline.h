@@ -13,6 +13,9 @@
  * Memory: everything is allocated by vm_pipeline_new() and
  * vm_pipeline_restart(); the functions marked [RT] never allocate.
  * Thread safety: one thread, the one that made it (as the analyser).
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_PIPELINE_H
 #define VISEMED_PIPELINE_H

@@ -20,6 +20,9 @@
  * out of the queue, so an utterance of any length runs in bounded memory.
  *
  * Thread safety: one thread at a time, like the analyser it reads.
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_SCHEDULER_H
 #define VISEMED_SCHEDULER_H

@@ -2,6 +2,9 @@
  * docs/MODEL.md) and the reference ranges they compare against.
  *
  * All functions are allocation-free.  [RT]
+ *
+ * Errors follow the convention of visemed/visemed.h: 0 or a count on
+ * success, a negative errno on failure, a reason in why[] where one helps.
  */
 #ifndef VISEMED_WEIGHTS_H
 #define VISEMED_WEIGHTS_H

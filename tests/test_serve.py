@@ -815,6 +815,42 @@ def test_render_equality_both_pacings():
         arun(main(d))
 
 
+def test_whole_file_in_one_message():
+    """A producer that sends all of a 16.6 s utterance in one message, further
+    ahead of the frames than the track keeps (audio_ahead_s, 10 s): the
+    daemon takes what the frames allow, holds the rest back (pausing the
+    producer) and every frame still equals render, in both pacings."""
+    sp = speech("longer")
+    want = sp.render()
+    assert sp.duration > 15.0, sp.duration
+
+    async def main(d):
+        m0 = d.metrics()
+        for pacing in ("asap", "realtime"):
+            c = await Client.open(d.url(f"whole-{pacing}"), pacing)
+            await c.send(dict(start_msg(sp.rate), pacing=pacing))
+            await c.next("ready")
+            await c.send({"type": "phonemes", "alphabet": "espeak", "items": sp.items[:200]})
+            await c.send({"type": "phonemes", "alphabet": "espeak", "items": sp.items[200:]})
+            await c.send(sp.pcm)
+            await c.send({"type": "end"})
+            ended = await c.next("ended", timeout=40)
+            frames = c.frames()
+            missing = assert_seq(frames, pacing, d.loss_ok(), count=len(want))
+            assert pacing == "realtime" or missing == 0, "asap never skips"
+            assert_same_frames(frames, want, pacing)
+            assert abs(ended["duration_s"] - sp.duration) < 1e-5, ended
+            note(f"whole file, {pacing}: {len(frames)} of {len(want)} frames equal to render "
+                 f"({sp.duration:.1f} s of audio in one message of {len(sp.pcm)} bytes)")
+            await c.close()
+        paused = d.metrics()["visemed_producers_paused_total"] - \
+            m0["visemed_producers_paused_total"]
+        assert paused > 0, "the producers were never held back"
+
+    with Daemon() as d:
+        arun(main(d), timeout=120)
+
+
 def test_burst_of_small_messages_loses_nothing():
     """Realtime audio sent far faster than real time, in 20 ms messages: it
     waits in the session's pending buffer, the producer is paused while
@@ -2008,7 +2044,8 @@ def test_emotion_changes_later_frames():
 
 TESTS = [test_http_healthz_metrics_404, test_realtime_frame_rate_and_order,
          test_utterance_right_after_start, test_missed_ticks_keep_render_frames,
-         test_render_equality_both_pacings, test_burst_of_small_messages_loses_nothing,
+         test_render_equality_both_pacings, test_whole_file_in_one_message,
+         test_burst_of_small_messages_loses_nothing,
          test_concurrent_sessions_no_crosstalk,
          test_watchers_of_one_session, test_frames_false_is_per_utterance, test_bad_input,
          test_error_burst_every_message_answered, test_limits_sessions_clients_paths,

@@ -68,6 +68,13 @@ int vm_pipeline_restart(struct vm_pipeline *p, const struct vm_pipeline_config *
  * vm_pipeline_finish().  [RT] */
 int vm_pipeline_push_s16(struct vm_pipeline *p, const int16_t *samples, size_t n);
 int vm_pipeline_push_f32(struct vm_pipeline *p, const float *samples, size_t n);
+/* How far past the next frame to be evaluated audio may be pushed: the
+ * track keeps this much for the frames still to come.  A caller whose audio
+ * arrives further ahead (a producer that sends a whole file at once) holds
+ * the rest back until the frames have caught up; audio pushed beyond it
+ * makes the frames that need the oldest of it differ.  [RT] */
+double vm_pipeline_audio_ahead_s(const struct vm_pipeline *p);
+
 /* The audio has ended (see vm_analyser_finish).  [RT] */
 void vm_pipeline_finish(struct vm_pipeline *p);
 

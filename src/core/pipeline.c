@@ -11,6 +11,8 @@
 #define CHUNK 1024
 /* The longest lookahead a scheduler accepts (visemed/scheduler.h). */
 #define MAX_LOOKAHEAD_S 2.0
+/* How far past the next frame audio may be pushed (pipeline.h). */
+#define AHEAD_S 10.0
 
 struct vm_pipeline {
 	struct vm_pipeline_config cfg;
@@ -41,10 +43,11 @@ void vm_pipeline_config_init(struct vm_pipeline_config *c, struct vm_model *mode
  * read.  A phoneme's statistics are taken over its whole interval, up to the
  * scheduler's longest phoneme, when its frame is evaluated, up to the longest
  * lookahead later; a second covers the analyser's own latency and the
- * co-articulation tails. */
+ * co-articulation tails; and audio may have been pushed up to AHEAD_S past
+ * the next frame (vm_pipeline_audio_ahead_s). */
 static double history_s(const struct vm_scheduler_config *sc)
 {
-	return sc->max_phoneme_s + 2.0 * MAX_LOOKAHEAD_S + 1.0;
+	return sc->max_phoneme_s + 2.0 * MAX_LOOKAHEAD_S + 1.0 + AHEAD_S;
 }
 
 static int check(const struct vm_pipeline_config *c, char *why, size_t why_len)
@@ -268,6 +271,12 @@ int vm_pipeline_ready_json(const struct vm_pipeline *p, const char *session, con
 		.sample_rate_hz = session ? p->cfg.sample_rate_hz : 0.0,
 	};
 	return vm_encode_ready(buf, cap, &r);
+}
+
+double vm_pipeline_audio_ahead_s(const struct vm_pipeline *p)
+{
+	(void)p;
+	return AHEAD_S;
 }
 
 const struct vm_pipeline_config *vm_pipeline_config(const struct vm_pipeline *p)

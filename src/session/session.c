@@ -3,11 +3,13 @@
  * An utterance runs from `start` to `ended`:
  *   IDLE --start--> RUNNING --end / idle / producer gone--> ENDING --last frame--> IDLE
  * Frames are produced by the pacing tick (realtime) or as soon as the data
- * and the consumers allow (asap).  Audio of an asap utterance is analysed as
- * it arrives; audio of a realtime one is kept as received in a small pending
- * buffer and analysed from the tick (just before a frame that needs it, or
- * after the tick's frames are out), so that receiving never delays the
- * clock.  A message that does not fit the pending buffer is analysed at once.
+ * and the consumers allow (asap).  Audio is kept as received in a small
+ * pending buffer: an asap utterance's is analysed at once, a realtime one's
+ * from the tick (just before a frame that needs it, or after the tick's
+ * frames are out), so that receiving never delays the clock.  Either way no
+ * further than vm_pipeline_audio_ahead_s() past the next frame: audio beyond
+ * waits in the buffer, and while the buffer is nearly full its producer is
+ * paused (TCP then holds the rest back).
  */
 #include <errno.h>
 #include <math.h>
@@ -73,6 +75,8 @@ struct vm_session {
 	} conv; /* aligned copies of received samples */
 	uint8_t *pending;   /* PENDING_BYTES of samples as received */
 	size_t pending_len; /* bytes */
+	uint64_t analysed;  /* samples the pipeline has taken */
+	bool finished;      /* the pipeline has been told the audio ended */
 	void *paused;       /* the producer, while it is paused */
 
 	int64_t now_ns; /* the time the call being handled was given, for the log */
@@ -218,15 +222,15 @@ static void finish_utterance(struct vm_session *s, const char *reason)
 	s->have_t0 = false;
 }
 
-/* Stops taking audio: the rest of the frames follow, then `ended`. */
+/* Stops taking audio: the rest of the frames follow, then `ended`.  The
+ * pipeline is told that the audio ended once it has taken all of it. */
 static void end_audio(struct vm_session *s, const char *reason)
 {
-	vm_session_analyse(s);
 	if (s->state != RUNNING)
 		return;
-	vm_pipeline_finish(s->p);
 	s->state = ENDING;
 	s->end_reason = reason;
+	vm_session_analyse(s);
 	if (s->samples == 0)
 		finish_utterance(s, reason);
 }
@@ -267,6 +271,7 @@ static void pump(struct vm_session *s)
 		double t = (double)s->next_k / s->cfg.fps;
 		if (s->state == RUNNING && duration_s(s) < t + s->lookahead)
 			return;
+		vm_session_analyse(s); /* what waited for the frames to catch up */
 		produce(s, s->next_k++);
 	}
 }
@@ -533,7 +538,8 @@ static int begin_utterance(struct vm_session *s, void *producer, double rate, en
 	s->enc = enc;
 	s->lookahead = lookahead_s;
 	s->asap = asap;
-	s->samples = 0;
+	s->samples = s->analysed = 0;
+	s->finished = false;
 	s->pending_len = 0;
 	s->have_t0 = false;
 	s->next_k = s->frames = 0;
@@ -748,6 +754,7 @@ static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_sam
 		}
 		p += k * width;
 		n_samples -= k;
+		s->analysed += k;
 	}
 }
 
@@ -764,31 +771,60 @@ static void set_paused(struct vm_session *s, void *conn)
 	}
 }
 
-size_t vm_session_analyse(struct vm_session *s)
+/* How many of n received samples the pipeline may take now: up to its
+ * audio_ahead_s past the next frame. */
+static size_t analysable(const struct vm_session *s, size_t n)
 {
-	set_paused(s, NULL);
-	if (!s->pending_len)
+	double limit = ((double)s->next_k / s->cfg.fps + vm_pipeline_audio_ahead_s(s->p)) * s->rate;
+	if (limit <= (double)s->analysed)
 		return 0;
-	size_t n = s->pending_len / (s->enc == S16LE ? 2 : 4);
-	s->pending_len = 0;
-	analyse_samples(s, s->pending, n);
-	return n;
+	double room = limit - (double)s->analysed;
+	return (double)n < room ? n : (size_t)room;
 }
 
-/* Received samples: asap audio is analysed now, realtime audio waits in the
- * pending buffer for the tick unless it does not fit. */
+size_t vm_session_analyse(struct vm_session *s)
+{
+	if (s->state == IDLE)
+		return 0;
+	size_t width = s->enc == S16LE ? 2 : 4;
+	size_t k = analysable(s, s->pending_len / width);
+	if (k) {
+		analyse_samples(s, s->pending, k);
+		s->pending_len -= k * width;
+		memmove(s->pending, s->pending + k * width, s->pending_len);
+	}
+	if (PENDING_BYTES - s->pending_len >= PENDING_ROOM)
+		set_paused(s, NULL);
+	if (s->state == ENDING && !s->pending_len && !s->finished) {
+		vm_pipeline_finish(s->p);
+		s->finished = true;
+	}
+	return k;
+}
+
+/* Received samples wait in the pending buffer: an asap utterance's are
+ * analysed at once, a realtime one's at the tick, as far as the frames
+ * allow; the producer is paused while the buffer is nearly full. */
 static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
 {
 	size_t width = s->enc == S16LE ? 2 : 4, bytes = n_samples * width;
 	s->samples += n_samples;
-	if (!s->asap && s->pending_len + bytes <= PENDING_BYTES) {
+	if (s->pending_len + bytes > PENDING_BYTES)
+		vm_session_analyse(s); /* make room, as far as the frames allow */
+	if (s->pending_len + bytes <= PENDING_BYTES) {
 		memcpy(s->pending + s->pending_len, p, bytes);
 		s->pending_len += bytes;
 		if (PENDING_BYTES - s->pending_len < PENDING_ROOM && s->producer)
-			set_paused(s, s->producer); /* until the tick has analysed it */
+			set_paused(s, s->producer); /* until the frames have taken it */
+		if (s->asap)
+			vm_session_analyse(s);
 		return;
 	}
-	vm_session_analyse(s);
+	/* More than the buffer holds in one piece, while it is full with audio
+	 * far ahead of the frames (a message larger than the buffer): taken as
+	 * it is, though the frames that need the oldest of it may differ. */
+	analyse_samples(s, s->pending, s->pending_len / width);
+	s->pending_len = 0;
 	analyse_samples(s, p, n_samples);
 }
 

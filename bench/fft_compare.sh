@@ -9,7 +9,8 @@
 #
 # accuracy: espeak-ng speech (en-us, de, fr and en+f3 at several speeds and
 #   pitches, from `visemed say` with its phoneme events), resampled with sox
-#   to 8, 16, 22.05, 44.1 and 48 kHz, through `visemed analyse` and `visemed
+#   to 8, 16, 22.05, 44.1 and 48 kHz (without dither, whose noise would
+#   change the input from run to run), through `visemed analyse` and `visemed
 #   render` of both builds.  Per rate and pooled: frames whose voicing
 #   differs, max and mean |delta f0| in cents over the frames voiced in
 #   both, max |delta intensity| in dB, and over the render frames max
@@ -38,7 +39,7 @@ accuracy() {
 		"$a/src/visemed" say --tts-voice "$voice" --speed "$speed" --pitch "$pitch" "$text" \
 			-o "$d" > /dev/null 2>&1 || { echo "say failed: $voice" >&2; exit 1; }
 		for rate in 8000 16000 22050 44100 48000; do
-			sox -q "$d/speech.wav" -r $rate "$d/in-$rate.wav"
+			sox -D -q "$d/speech.wav" -r $rate "$d/in-$rate.wav"
 			for side in a b; do
 				eval "build=\$$side"
 				"$build/src/visemed" analyse "$d/in-$rate.wav" > "$d/analyse-$rate.$side" &&

@@ -22,8 +22,8 @@
  * analysis windows, counted from the first sample pushed.
  *
  * Thread safety: an analyser is used on the thread that created it.  The
- * analysers one thread creates share read-only tables, FFTW plans and the
- * FFT's scratch arrays (they take turns with them, so they stay in the
+ * analysers one thread creates share read-only tables, the FFT's plans and
+ * scratch arrays (they take turns with them, so they stay in the
  * cache); analysers of different threads share nothing but the read-only
  * tables.
  *
@@ -97,7 +97,7 @@ int vm_analyser_config_check(const struct vm_analyser_config *config, char *why,
 
 /* Creates an analyser.  Returns 0 and stores it in *out, or a negative errno
  * (-EINVAL for a bad configuration, -ENOMEM) and leaves *out untouched.
- * Main thread only: may create FFTW plans. */
+ * Main thread only: may create FFT plans (FFTW's planner is not thread-safe). */
 int vm_analyser_new(const struct vm_analyser_config *config, struct vm_analyser **out);
 
 /* Frees the analyser and everything it owns.  NULL is allowed. */

@@ -60,3 +60,13 @@ endif
 shared_library('malloc_count', files('malloc_count.c'),
   install: false,
   build_by_default: true)
+
+# bench-recognise: the phone recogniser (issue 10): x real time, finality
+# delay, phonemes unchanged by waiting longer, frame-class agreement with
+# espeak-ng's phonemes; -l N for cost over a long stream.
+if pocketsphinx_dep.found()
+  executable('bench-recognise', files('bench_recognise.c'),
+    dependencies: [core_dep, sndfile_dep, cjson_dep, m_dep],
+    install: false,
+    build_by_default: true)
+endif

@@ -286,6 +286,9 @@ class Daemon:
         self.port_file = os.path.join(TMP, f"port-{n}")
         self.log_path = os.path.join(TMP, f"serve-{n}.log")
         cmd = [VISEMED, "serve", "--port", "0", "--port-file", self.port_file, *args]
+        # clients send the phonemes unless a test asks for recognition
+        config = dict(config or {})
+        config["capture"] = dict({"phonemes": "client"}, **config.get("capture", {}))
         if config is not None:
             path = os.path.join(TMP, f"serve-{n}.json")
             with open(path, "w") as f:

@@ -574,7 +574,8 @@ def test_bad_input():
     expect(["render", "--format", "xml", wav, good], ["xml"])
     expect(["render", "--clip-stats", "sometimes", wav, good], ["sometimes"])
     expect(["render", "--lookahead", "-5", wav, good], ["--lookahead"])
-    expect(["render", wav], ["PHONEMES"])
+    expect(["render"], ["PHONEMES"])
+    expect(["render", wav, good, good], ["PHONEMES"])
     # a TextGrid cut short in its last interval
     expect(["render", wav, lines("cut.TextGrid",
                                  'File type = "ooTextFile"\nObject class = "TextGrid"\n\n'

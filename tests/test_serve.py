@@ -82,6 +82,17 @@ class Speech:
         self.names = self.csv_header[3:]
         self._renders = {}
 
+    def render_recognised(self, *opts):
+        """The frames of visemed render --format json without phonemes: what
+        a recognising session makes of the same audio."""
+        key = ("recognised",) + opts
+        if key not in self._renders:
+            r = run("render", self.wav, "--format", "json", *opts)
+            assert r.returncode == 0, r.stderr
+            msgs = [json.loads(x) for x in r.stdout.splitlines()]
+            self._renders[key] = [m for m in msgs if m["type"] == "frame"]
+        return self._renders[key]
+
     def render(self, *opts):
         """The frames of visemed render --format json (the daemon's defaults)."""
         if opts not in self._renders:
@@ -849,6 +860,48 @@ def test_whole_file_in_one_message():
 
     with Daemon() as d:
         arun(main(d), timeout=120)
+
+
+def have_recogniser():
+    """This build recognises phonemes (PocketSphinx and its model installed)."""
+    r = run("align", speech("hello").wav)
+    return r.returncode == 0
+
+
+def test_recognising_session_equals_render():
+    """A session started with "phonemes": "recognize" finds the phonemes in
+    the audio itself: its frames equal `visemed render AUDIO.wav` (no
+    phonemes) within 1e-6, streamed in real time or sent at once; the mouth
+    moves; a phonemes message is refused."""
+    if not have_recogniser():
+        raise tap.Skip("this build has no phone recogniser: " +
+                       run("align", speech("hello").wav).stderr.strip())
+    sp = speech("bob")
+    want = sp.render_recognised()
+    assert max(max(f["w"][1:]) for f in want) > 0.3, "the recognised render never opens the mouth"
+
+    async def main(d):
+        for pacing, stream in (("asap", False), ("realtime", True)):
+            c = await Client.open(d.url(f"rec-{pacing}"), pacing)
+            await c.send(dict(start_msg(sp.rate), pacing=pacing, phonemes="recognize"))
+            ready = await c.next("ready")
+            assert ready.get("phonemes") == "recognize", ready
+            assert ready["lookahead_ms"] == 250, ready
+            await c.send({"type": "phonemes", "items": [{"p": "a", "start": 0, "end": 0.1}]})
+            err = await c.next("error")
+            assert err["code"] == "unsupported" and "recognises" in err["message"], err
+            await send_audio(c, sp.pcm, sp.rate, stream)
+            await c.send({"type": "end"})
+            await c.next("ended", timeout=30)
+            frames = c.frames()
+            assert_seq(frames, pacing, d.loss_ok(), count=len(want))
+            assert_same_frames(frames, want, pacing)
+            note(f"recognising, {pacing}: {len(frames)} of {len(want)} frames equal to "
+                 "render without phonemes")
+            await c.close()
+
+    with Daemon() as d:
+        arun(main(d), timeout=60)
 
 
 def test_burst_of_small_messages_loses_nothing():
@@ -2045,6 +2098,7 @@ def test_emotion_changes_later_frames():
 TESTS = [test_http_healthz_metrics_404, test_realtime_frame_rate_and_order,
          test_utterance_right_after_start, test_missed_ticks_keep_render_frames,
          test_render_equality_both_pacings, test_whole_file_in_one_message,
+         test_recognising_session_equals_render,
          test_burst_of_small_messages_loses_nothing,
          test_concurrent_sessions_no_crosstalk,
          test_watchers_of_one_session, test_frames_false_is_per_utterance, test_bad_input,

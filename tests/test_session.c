@@ -17,6 +17,7 @@
 #include "session.h"
 #include "signal.h"
 #include "visemed/encode.h"
+#include "visemed/pipeline.h"
 #include "visemed/scheduler.h"
 
 #define NS 1000000000LL
@@ -174,6 +175,14 @@ static void test_start_and_bad_starts(void **state)
 	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
 		    "\"lookahead_ms\":5000}", 1);
 	expect_error(&a, "bad_field");
+	fake_clear(&a);
+	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
+		    "\"phonemes\":\"guess\"}", 1);
+	expect_error(&a, "bad_field");
+	fake_clear(&a);
+	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
+		    "\"phonemes\":7}", 1);
+	expect_error(&a, "bad_field");
 	assert_int_equal(count_type(&a, "ready"), 0);
 	assert_false(a.closed); /* none of these is fatal */
 	fake_clear(&a);
@@ -197,6 +206,52 @@ static void test_start_and_bad_starts(void **state)
 	vm_session_free(s);
 	fake_clear(&a);
 	fake_clear(&b);
+}
+
+/* "phonemes": "recognize": the session finds them in the audio, says so in
+ * `ready` with its own default lookahead, and refuses phonemes messages; a
+ * build without a recogniser refuses the start and says why. */
+static void test_recognising_start(void **state)
+{
+	struct vm_session *s = session(4);
+	struct fake a = {0};
+	assert_int_equal(vm_session_attach(s, &a, 1), 0);
+	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
+		    "\"phonemes\":\"recognize\"}", 1);
+	assert_int_equal(a.n, 1);
+	cJSON *o = cJSON_Parse(a.msgs[0]);
+	assert_non_null(o);
+	const char *type = cJSON_GetObjectItem(o, "type")->valuestring;
+	if (!strcmp(type, "error")) {
+		assert_string_equal(cJSON_GetObjectItem(o, "code")->valuestring, "unsupported");
+		assert_non_null(strstr(cJSON_GetObjectItem(o, "message")->valuestring, "recogni"));
+		print_message("# no recogniser in this build: %s\n", a.msgs[0]);
+	} else {
+		assert_string_equal(type, "ready");
+		assert_string_equal(cJSON_GetObjectItem(o, "phonemes")->valuestring, "recognize");
+		assert_float_equal(cJSON_GetObjectItem(o, "lookahead_ms")->valuedouble,
+				   VM_PIPELINE_RECOGNISE_LOOKAHEAD_S * 1e3, 1e-9);
+		fake_clear(&a);
+		text(s, &a, "{\"type\":\"phonemes\",\"items\":[{\"p\":\"a\",\"start\":0,"
+			    "\"end\":0.1}]}", 2);
+		expect_error(&a, "unsupported");
+		/* an explicit lookahead wins; client phonemes again on the next start */
+		fake_clear(&a);
+		text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
+			    "\"phonemes\":\"recognize\",\"lookahead_ms\":180}", 3);
+		assert_non_null(strstr(a.msgs[a.n - 1], "\"lookahead_ms\":180"));
+		fake_clear(&a);
+		text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\"}",
+		     4);
+		assert_null(strstr(a.msgs[a.n - 1], "phonemes"));
+		fake_clear(&a);
+		text(s, &a, "{\"type\":\"phonemes\",\"items\":[{\"p\":\"a\",\"start\":0,"
+			    "\"end\":0.1}]}", 5);
+		assert_int_equal(count_type(&a, "error"), 0);
+	}
+	cJSON_Delete(o);
+	vm_session_free(s);
+	fake_clear(&a);
 }
 
 static void test_too_many_clients(void **state)
@@ -651,7 +706,8 @@ static void test_capture_session(void **state)
 	struct vm_session *s = session(4);
 	struct fake c = {0};
 	vm_session_attach(s, &c, 1);
-	assert_int_equal(vm_session_start_local(s, 16000, NS), 0);
+	char why[200];
+	assert_int_equal(vm_session_start_local(s, 16000, false, NS, why, sizeof why), 0);
 	assert_int_equal(count_type(&c, "ready"), 1);
 	text(s, &c, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\"}", NS);
 	expect_error(&c, "not_producer");
@@ -681,6 +737,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_start_and_bad_starts),
+		cmocka_unit_test(test_recognising_start),
 		cmocka_unit_test(test_too_many_clients),
 		cmocka_unit_test(test_asap_equals_render),
 		cmocka_unit_test(test_asap_waits_for_consumers),

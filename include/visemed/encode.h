@@ -50,6 +50,7 @@ struct vm_ready_info {
 	const char *session;   /* optional */
 	const char *pacing;    /* optional: "realtime" or "asap" */
 	double sample_rate_hz; /* optional */
+	const char *phonemes;  /* optional: "recognize" when found in the audio */
 };
 int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r);
 

@@ -10,8 +10,16 @@
  * caller that feeds ahead of time gets the same frames as one that feeds
  * just in time.
  *
+ * Recognising: with `recognise` set, the pipeline finds the phonemes in the
+ * audio it is pushed (visemed/recognise.h) and hands each to the scheduler
+ * when the frames reach the audio position at which it became final (the
+ * frame at t sees the phonemes final by t + lookahead), so that how far
+ * ahead the audio is pushed changes nothing.
+ *
  * Memory: everything is allocated by vm_pipeline_new() and
- * vm_pipeline_restart(); the functions marked [RT] never allocate.
+ * vm_pipeline_restart(); the functions marked [RT] never allocate, but for
+ * the recogniser's own work while audio is pushed to a recognising
+ * pipeline.
  * Thread safety: one thread, the one that made it (as the analyser).
  *
  * Errors follow the convention of visemed/visemed.h: 0 or a count on
@@ -27,6 +35,7 @@
 #include "visemed/analyser.h"
 #include "visemed/model.h"
 #include "visemed/phoneme.h"
+#include "visemed/recognise.h"
 #include "visemed/scheduler.h"
 
 #ifdef __cplusplus
@@ -41,7 +50,17 @@ struct vm_pipeline_config {
 	int emotion;            /* default model->default_emotion */
 	int profile;            /* default model->default_profile (-1: auto) */
 	size_t max_events;      /* phonemes queued at once; default 256 */
+	/* Phonemes from the audio itself (visemed/recognise.h) instead of
+	 * vm_pipeline_phoneme(); default false.  recogniser: its settings
+	 * (NULL: vm_recogniser_config_init's). */
+	bool recognise;
+	const struct vm_recogniser_config *recogniser;
 };
+
+/* The lookahead a recognising pipeline gets by default: a recognised
+ * phoneme is final some time after its end (vm_recogniser_delay_s), and a
+ * frame can show only the phonemes final by its horizon. */
+#define VM_PIPELINE_RECOGNISE_LOOKAHEAD_S 0.25
 
 /* Fills *c with the model's defaults for audio at sample_rate_hz. */
 void vm_pipeline_config_init(struct vm_pipeline_config *c, struct vm_model *model,
@@ -78,7 +97,8 @@ double vm_pipeline_audio_ahead_s(const struct vm_pipeline *p);
 /* The audio has ended (see vm_analyser_finish).  [RT] */
 void vm_pipeline_finish(struct vm_pipeline *p);
 
-/* A phoneme [start_s, end_s] of the utterance: as vm_scheduler_add.  [RT] */
+/* A phoneme [start_s, end_s] of the utterance: as vm_scheduler_add;
+ * -EPERM in a recognising pipeline.  [RT] */
 int vm_pipeline_phoneme(struct vm_pipeline *p, vm_phone phone, enum vm_phone_class nearest,
 			double start_s, double end_s, bool *late);
 /* From media time from_s on, phonemes follow `emotion`.  [RT] */

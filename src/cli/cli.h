@@ -8,6 +8,7 @@
  * 2 on a usage error.  argv[0] is the subcommand's name. */
 int vm_cmd_analyse(int argc, char **argv);
 int vm_cmd_render(int argc, char **argv);
+int vm_cmd_align(int argc, char **argv);
 int vm_cmd_say(int argc, char **argv);
 int vm_cmd_serve(int argc, char **argv);
 int vm_cmd_devices(int argc, char **argv);

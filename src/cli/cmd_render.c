@@ -7,14 +7,17 @@
 
 #include "cli.h"
 #include "render.h"
+#include "visemed/pipeline.h"
 
 static const char usage[] =
-	"usage: visemed render [OPTIONS] AUDIO.wav PHONEMES\n"
+	"usage: visemed render [OPTIONS] AUDIO.wav [PHONEMES]\n"
 	"\n"
 	"Viseme weights for a mono WAV and its phonemes, frame k at time k/fps,\n"
 	"computed exactly as visemed serve would stream them.  PHONEMES is JSON\n"
 	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds) or a Praat\n"
 	"TextGrid (the \"phones\" tier, as the Montreal Forced Aligner writes).\n"
+	"Without PHONEMES they are recognised in the audio (US English phones),\n"
+	"as a recognising session of visemed serve would (default lookahead 250).\n"
 	"\n"
 	"CSV columns: time_s, f0_hz and intensity_db of the analysis frame at that\n"
 	"time, then one weight (0..1) per viseme, the rest viseme 'sil' included.\n"
@@ -145,10 +148,12 @@ int vm_cmd_render(int argc, char **argv)
 			return vm_cli_usage(usage, false);
 		}
 	}
-	if (optind != argc - 2) {
-		vm_cli_error("render", "expects AUDIO.wav and PHONEMES (see visemed render --help)");
+	if (optind != argc - 2 && optind != argc - 1) {
+		vm_cli_error("render", "expects AUDIO.wav and, unless they are to be recognised, "
+				       "PHONEMES (see visemed render --help)");
 		return 2;
 	}
+	const char *phonemes = optind == argc - 2 ? argv[optind + 1] : NULL;
 	if (strcmp(format, "csv") && strcmp(format, "json")) {
 		vm_cli_error("render", "--format: want csv or json, not '%s'", format);
 		return 2;
@@ -166,6 +171,8 @@ int vm_cmd_render(int argc, char **argv)
 	o.whole_clip_stats = !strcmp(stats, "whole");
 	if (quiet)
 		o.warnings = NULL;
+	if (!phonemes)
+		o.lookahead_s = VM_PIPELINE_RECOGNISE_LOOKAHEAD_S;
 	if (vm_cli_common_apply("render", &common, m, &o) < 0) {
 		vm_model_unref(m);
 		return 2;
@@ -178,7 +185,7 @@ int vm_cmd_render(int argc, char **argv)
 	}
 	char why[512];
 	int rc = 0;
-	if (vm_render(&o, argv[optind], argv[optind + 1], out, why, sizeof why) < 0) {
+	if (vm_render(&o, argv[optind], phonemes, out, why, sizeof why) < 0) {
 		vm_cli_error("render", "%s", why);
 		rc = 1;
 	}

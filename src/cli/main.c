@@ -12,6 +12,7 @@ static const struct command {
 } commands[] = {
 	{"analyse", vm_cmd_analyse, "pitch and intensity track of a WAV file, as CSV"},
 	{"render", vm_cmd_render, "viseme weights for a WAV and its phonemes, offline"},
+	{"align", vm_cmd_align, "the phonemes recognised in a WAV, with their times"},
 #ifdef VM_HAVE_ESPEAK
 	{"say", vm_cmd_say, "speak text with espeak-ng and render its visemes (the demo)"},
 #endif

@@ -1,7 +1,7 @@
 # The visemed program: subcommands, and the front ends they share (WAV
 # files, phoneme files, TTS, the offline renderer).
 cli_sources = files('main.c', 'cli.c', 'wav.c', 'phoneme_file.c', 'render.c',
-  'cmd_analyse.c', 'cmd_render.c')
+  'cmd_analyse.c', 'cmd_render.c', 'cmd_align.c')
 cli_deps = [core_dep, sndfile_dep, cjson_dep]
 cli_args = []
 if espeak_dep.found()

@@ -150,6 +150,8 @@ static int open_inputs(struct render *r, const char *wav_path)
 	r->rate = vm_wav_rate_hz(r->wav);
 	r->total = vm_wav_frames(r->wav);
 	r->duration_s = (double)r->total / r->rate;
+	if (!r->phonemes_path)
+		return 0; /* the pipeline recognises them */
 	if ((e = vm_phoneme_file_open(r->phonemes_path, &r->src, inner, sizeof inner)) < 0)
 		return fail(r, e, "%s: %s", r->phonemes_path, inner);
 	return validate(r);
@@ -231,12 +233,13 @@ static int make_pipeline(struct render *r, const char *wav_path)
 	c.lookahead_s = o->lookahead_s;
 	c.emotion = o->emotion;
 	c.profile = profile;
-	char inner[200];
+	c.recognise = !r->phonemes_path;
+	char inner[300];
 	e = vm_pipeline_new(&c, &r->p, inner, sizeof inner);
 	if (m != o->model)
 		vm_model_unref(m); /* the pipeline holds it */
 	if (e < 0)
-		return fail(r, e, "bad settings (%s)", inner);
+		return fail(r, e, c.recognise && e != -EINVAL ? "%s" : "bad settings (%s)", inner);
 	return 0;
 }
 
@@ -321,7 +324,8 @@ static int write_frames(struct render *r, FILE *out)
 		if (t >= r->duration_s)
 			break;
 		feed_audio(r, t + o->lookahead_s);
-		feed_phonemes(r, t + o->lookahead_s);
+		if (r->src)
+			feed_phonemes(r, t + o->lookahead_s);
 		const char *text;
 		len = json ? vm_pipeline_frame_json(r->p, k, &text, NULL)
 			   : vm_pipeline_frame_csv(r->p, k, &text, NULL);

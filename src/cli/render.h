@@ -32,8 +32,10 @@ void vm_render_opts_init(struct vm_render_opts *o, struct vm_model *model, const
 
 /* Renders to `out`: every error in the phoneme file is found before any
  * output, then warnings (unknown symbols, intervals clipped to the audio)
- * are written, and then the frames.  Returns 0, or a negative errno with a
- * one-line reason that names the file (and line) at fault. */
+ * are written, and then the frames.  With phonemes_path NULL the phonemes
+ * are recognised in the audio (visemed/recognise.h).  Returns 0, or a
+ * negative errno with a one-line reason that names the file (and line) at
+ * fault. */
 int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *phonemes_path,
 	      FILE *out, char *why, size_t why_len);
 

@@ -213,6 +213,11 @@ int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r)
 	}
 	if (r->sample_rate_hz > 0)
 		put_fmt(&o, ",\"sample_rate\":%g", r->sample_rate_hz);
+	if (r->phonemes) {
+		PUT(&o, ",\"phonemes\":\"");
+		put_escaped(&o, r->phonemes);
+		PUT(&o, "\"");
+	}
 	PUT(&o, "}");
 	return finish(&o, buf);
 }

@@ -24,6 +24,14 @@ core_sources = files(
   'version.c',
 )
 core_deps = [m_dep, fft_dep, cjson_dep, threads_dep] # threads: the table cache's mutex
+# The phone recogniser: PocketSphinx when it is there (option recognise),
+# else the back end that says what to install.
+if pocketsphinx_dep.found()
+  core_sources += files('recognise_pocketsphinx.c')
+  core_deps += pocketsphinx_dep
+else
+  core_sources += files('recognise_none.c')
+endif
 
 libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
   include_directories: [public_inc, util_inc],
@@ -44,6 +52,7 @@ install_headers(
   '../../include/visemed/model.h',
   '../../include/visemed/phoneme.h',
   '../../include/visemed/pipeline.h',
+  '../../include/visemed/recognise.h',
   '../../include/visemed/scheduler.h',
   '../../include/visemed/weights.h',
   subdir: 'visemed')

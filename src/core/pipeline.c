@@ -7,12 +7,16 @@
 
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
+#include "visemed/recognise.h"
 
 #define CHUNK 1024
 /* The longest lookahead a scheduler accepts (visemed/scheduler.h). */
 #define MAX_LOOKAHEAD_S 2.0
 /* How far past the next frame audio may be pushed (pipeline.h). */
 #define AHEAD_S 10.0
+/* Recognised phonemes final and not yet due: at most AHEAD_S of speech at
+ * some 15 phonemes a second, with room to spare. */
+#define HELD_MAX 512
 
 struct vm_pipeline {
 	struct vm_pipeline_config cfg;
@@ -23,6 +27,12 @@ struct vm_pipeline {
 	char *text; /* the last frame, encoded */
 	size_t text_cap;
 	float chunk[CHUNK]; /* float input with non-finite samples zeroed */
+	/* recognising: the recogniser, and its final phonemes until the
+	 * frames reach their known_s (a ring, oldest first) */
+	struct vm_recogniser *rec;
+	struct vm_recognised *held;
+	size_t held_head, held_n;
+	size_t recognised, dropped;
 };
 
 void vm_pipeline_config_init(struct vm_pipeline_config *c, struct vm_model *model,
@@ -123,6 +133,38 @@ static int size_buffers(struct vm_pipeline *p, const struct vm_model *m)
 	return 0;
 }
 
+/* The recogniser a configuration asks for: made, reset, or freed. */
+static int set_recogniser(struct vm_pipeline *p, const struct vm_pipeline_config *c, char *why,
+			  size_t why_len)
+{
+	if (!c->recognise) {
+		vm_recogniser_free(p->rec);
+		p->rec = NULL;
+		return 0;
+	}
+	if (!p->held && !(p->held = calloc(HELD_MAX, sizeof *p->held))) {
+		snprintf(why, why_len, "out of memory");
+		return -ENOMEM;
+	}
+	p->held_head = p->held_n = 0;
+	if (p->rec && c->sample_rate_hz == p->cfg.sample_rate_hz && !c->recogniser &&
+	    !p->cfg.recogniser)
+		return vm_recogniser_reset(p->rec);
+	struct vm_recogniser_config rc;
+	if (c->recogniser)
+		rc = *c->recogniser;
+	else
+		vm_recogniser_config_init(&rc, c->sample_rate_hz);
+	rc.sample_rate_hz = c->sample_rate_hz;
+	struct vm_recogniser *r;
+	int e = vm_recogniser_new(&rc, &r, why, why_len);
+	if (e < 0)
+		return e;
+	vm_recogniser_free(p->rec);
+	p->rec = r;
+	return 0;
+}
+
 int vm_pipeline_new(const struct vm_pipeline_config *c, struct vm_pipeline **out, char *why,
 		    size_t why_len)
 {
@@ -138,9 +180,11 @@ int vm_pipeline_new(const struct vm_pipeline_config *c, struct vm_pipeline **out
 		snprintf(why, why_len, "out of memory");
 		goto fail;
 	}
-	if ((r = build(c, &p->a, &p->s, why, why_len)) < 0)
+	if ((r = build(c, &p->a, &p->s, why, why_len)) < 0 ||
+	    (r = set_recogniser(p, c, why, why_len)) < 0)
 		goto fail;
 	p->cfg = *c;
+	p->cfg.recogniser = NULL; /* borrowed for the call only */
 	vm_model_ref(c->model);
 	*out = p;
 	return 0;
@@ -155,7 +199,9 @@ void vm_pipeline_free(struct vm_pipeline *p)
 		return;
 	vm_scheduler_free(p->s);
 	vm_analyser_free(p->a);
+	vm_recogniser_free(p->rec);
 	vm_model_unref(p->cfg.model);
+	free(p->held);
 	free(p->weights);
 	free(p->text);
 	free(p);
@@ -173,9 +219,10 @@ int vm_pipeline_restart(struct vm_pipeline *p, const struct vm_pipeline_config *
 	}
 	struct vm_analyser *a = c->sample_rate_hz == p->cfg.sample_rate_hz ? p->a : NULL;
 	struct vm_scheduler *s = NULL;
-	if ((r = build(c, &a, &s, why, why_len)) < 0) {
+	if ((r = build(c, &a, &s, why, why_len)) < 0 || (r = set_recogniser(p, c, why, why_len)) < 0) {
 		if (a != p->a)
 			vm_analyser_free(a);
+		vm_scheduler_free(s);
 		return r;
 	}
 	if (a == p->a) {
@@ -189,12 +236,31 @@ int vm_pipeline_restart(struct vm_pipeline *p, const struct vm_pipeline_config *
 	vm_model_ref(c->model);
 	vm_model_unref(p->cfg.model);
 	p->cfg = *c;
+	p->cfg.recogniser = NULL;
+	p->recognised = p->dropped = 0;
 	return 0;
+}
+
+/* The recogniser's final phonemes, held until the frames reach them. */
+static void collect(struct vm_pipeline *p)
+{
+	struct vm_recognised r;
+	while (vm_recogniser_next(p->rec, &r) == 1) {
+		p->recognised++;
+		if (p->held_n == HELD_MAX) {
+			p->dropped++; /* audio pushed far beyond AHEAD_S */
+			continue;
+		}
+		p->held[(p->held_head + p->held_n++) % HELD_MAX] = r;
+	}
 }
 
 int vm_pipeline_push_s16(struct vm_pipeline *p, const int16_t *samples, size_t n)
 {
-	return vm_analyser_push_s16(p->a, samples, n);
+	int e = vm_analyser_push_s16(p->a, samples, n);
+	if (e == 0 && p->rec && (e = vm_recogniser_push_s16(p->rec, samples, n)) == 0)
+		collect(p);
+	return e;
 }
 
 int vm_pipeline_push_f32(struct vm_pipeline *p, const float *samples, size_t n)
@@ -204,6 +270,8 @@ int vm_pipeline_push_f32(struct vm_pipeline *p, const float *samples, size_t n)
 		for (size_t i = 0; i < k; i++) /* NaN/Inf would poison the track */
 			p->chunk[i] = isfinite(samples[i]) ? samples[i] : 0.0f;
 		int r = vm_analyser_push_f32(p->a, p->chunk, k);
+		if (r == 0 && p->rec && (r = vm_recogniser_push_f32(p->rec, p->chunk, k)) == 0)
+			collect(p);
 		if (r < 0)
 			return r;
 		samples += k;
@@ -215,12 +283,30 @@ int vm_pipeline_push_f32(struct vm_pipeline *p, const float *samples, size_t n)
 void vm_pipeline_finish(struct vm_pipeline *p)
 {
 	vm_analyser_finish(p->a);
+	if (p->rec && vm_recogniser_finish(p->rec) == 0)
+		collect(p);
 }
 
 int vm_pipeline_phoneme(struct vm_pipeline *p, vm_phone phone, enum vm_phone_class nearest,
 			double start_s, double end_s, bool *late)
 {
+	if (p->rec)
+		return -EPERM;
 	return vm_scheduler_add(p->s, phone, nearest, start_s, end_s, late);
+}
+
+/* Recognised phonemes final by the frame's horizon go to the scheduler. */
+static void release(struct vm_pipeline *p, double t_s)
+{
+	double horizon = t_s + p->cfg.lookahead_s;
+	while (p->held_n && p->held[p->held_head].known_s <= horizon) {
+		const struct vm_recognised *r = &p->held[p->held_head];
+		enum vm_phone_class nearest = VM_PC_SILENCE;
+		vm_phone ph = vm_phone_decode(VM_ALPHA_ARPABET, r->symbol, &nearest);
+		vm_scheduler_add(p->s, ph, nearest, r->start_s, r->end_s, NULL);
+		p->held_head = (p->held_head + 1) % HELD_MAX;
+		p->held_n--;
+	}
 }
 
 int vm_pipeline_emotion(struct vm_pipeline *p, double from_s, int emotion)
@@ -231,7 +317,10 @@ int vm_pipeline_emotion(struct vm_pipeline *p, double from_s, int emotion)
 static int evaluate(struct vm_pipeline *p, uint64_t k, const struct vm_frame_out **frame)
 {
 	p->frame = (struct vm_frame_out){.weights = p->weights};
-	int r = vm_scheduler_frame(p->s, (double)k / p->cfg.fps, &p->frame);
+	double t = (double)k / p->cfg.fps;
+	if (p->rec)
+		release(p, t);
+	int r = vm_scheduler_frame(p->s, t, &p->frame);
 	if (r == 0 && frame)
 		*frame = &p->frame;
 	return r;
@@ -269,6 +358,7 @@ int vm_pipeline_ready_json(const struct vm_pipeline *p, const char *session, con
 		.session = session,
 		.pacing = pacing,
 		.sample_rate_hz = session ? p->cfg.sample_rate_hz : 0.0,
+		.phonemes = p->cfg.recognise ? "recognize" : NULL,
 	};
 	return vm_encode_ready(buf, cap, &r);
 }

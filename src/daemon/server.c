@@ -103,6 +103,7 @@ struct server {
 	struct vm_sendq *sendq; /* NULL: each frame through lws_write() */
 	bool batching;          /* in make_frames(): frames go to sendq */
 	struct vm_capture *capture; /* NULL: no capture configured */
+	bool capture_cannot_recognise; /* tried, and this build or host cannot */
 	bool capture_was_up;
 	float *capture_buf;
 };
@@ -581,6 +582,29 @@ static void check_stalled(int64_t now)
 	}
 }
 
+/* The capture session's utterance, recognising its phonemes when so
+ * configured and built (else clients send them, and the log says why). */
+static int start_local(int64_t now)
+{
+	char why[300];
+	const struct vm_server_config *c = &srv.cfg;
+	bool recognise = c->capture.recognise && !srv.capture_cannot_recognise;
+	int e = vm_session_start_local(srv.capture_session, c->capture.sample_rate, recognise, now,
+				       why, sizeof why);
+	if (e < 0 && recognise) {
+		/* said once: the device may come and go many times */
+		fprintf(stderr, "visemed: session %s: its phonemes cannot be recognised (%s); its "
+				"clients may send them\n",
+			c->capture.session, why);
+		srv.capture_cannot_recognise = true;
+		e = vm_session_start_local(srv.capture_session, c->capture.sample_rate, false, now,
+					   why, sizeof why);
+	}
+	if (e < 0)
+		fprintf(stderr, "visemed: capture: %s\n", why);
+	return e;
+}
+
 static void poll_capture(int64_t now)
 {
 	if (!srv.capture)
@@ -590,7 +614,7 @@ static void poll_capture(int64_t now)
 	do {
 		n = vm_capture_poll(srv.capture, now, srv.capture_buf, CAPTURE_CHUNK, &up);
 		if (up && !srv.capture_was_up) {
-			vm_session_start_local(srv.capture_session, srv.cfg.capture.sample_rate, now);
+			start_local(now);
 		} else if (!up && srv.capture_was_up) {
 			vm_session_end_local(srv.capture_session, "device_lost");
 		}
@@ -915,7 +939,8 @@ static int start_capture(void)
 		fprintf(stderr, "visemed serve: capture: %s\n", why);
 		return -1;
 	}
-	vm_session_start_local(srv.capture_session, cfg->capture.sample_rate, now_ns());
+	if (start_local(now_ns()) < 0)
+		return -1;
 	vm_metrics.capture_up = 0;
 	return 0;
 }

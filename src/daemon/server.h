@@ -26,6 +26,7 @@ struct vm_server_config {
 		char session[65]; /* "mic" */
 		double sample_rate; /* 16000 */
 		double retry_s;     /* 2 */
+		bool recognise;     /* phonemes from the audio (true), or from clients */
 	} capture;
 	char port_file[1024]; /* if set, the bound port is written there */
 	/* Back ends (src/daemon/loop.h, sendq.h): "auto" picks the best one

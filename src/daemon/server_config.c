@@ -25,6 +25,7 @@ void vm_server_config_init(struct vm_server_config *c)
 	snprintf(c->capture.session, sizeof c->capture.session, "mic");
 	c->capture.sample_rate = 16000;
 	c->capture.retry_s = 2;
+	c->capture.recognise = true;
 	snprintf(c->event_loop, sizeof c->event_loop, "auto");
 	snprintf(c->frame_writes, sizeof c->frame_writes, "auto");
 }
@@ -97,6 +98,12 @@ int vm_server_config_load(const char *path, struct vm_server_config *sc, char *w
 	sc->capture.sample_rate = vm_jsonc_number(&c, cap, "sample_rate", "capture", 8000, 48000,
 					 sc->capture.sample_rate);
 	sc->capture.retry_s = vm_jsonc_number(&c, cap, "retry_s", "capture", 0.1, 3600, sc->capture.retry_s);
+	const cJSON *ph = cJSON_GetObjectItemCaseSensitive(cap, "phonemes");
+	if (ph && !(cJSON_IsString(ph) && (!strcmp(ph->valuestring, "recognize") ||
+					   !strcmp(ph->valuestring, "client"))))
+		vm_jsonc_fail(&c, "capture.phonemes: want \"recognize\" or \"client\"");
+	else if (ph)
+		sc->capture.recognise = !strcmp(ph->valuestring, "recognize");
 	const cJSON *be = cJSON_GetObjectItemCaseSensitive(root, "backends");
 	static const char *const loops[] = {"auto", "libev", "poll", NULL};
 	static const char *const writes[] = {"auto", "io_uring", "send", NULL};

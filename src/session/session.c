@@ -55,6 +55,7 @@ struct vm_session {
 	/* the utterance */
 	enum state state;
 	struct vm_pipeline *p; /* made at the first start, restarted at each */
+	bool recognise;        /* the pipeline finds the phonemes in the audio */
 	double rate;
 	enum encoding enc;
 	double lookahead;
@@ -428,8 +429,18 @@ static const char *field_string(struct vm_session *s, void *conn, const cJSON *o
 	return j->valuestring;
 }
 
-static int begin_utterance(struct vm_session *s, void *producer, double rate, enum encoding enc,
-			   double lookahead_s, int emo, int profile, bool asap, int64_t now);
+/* What `start` (or the capture device) asks of an utterance. */
+struct utterance {
+	double rate;
+	enum encoding enc;
+	double lookahead_s;
+	int emotion, profile;
+	bool asap;
+	bool recognise; /* phonemes from the audio, not from the producer */
+};
+
+static int begin_utterance(struct vm_session *s, void *producer, const struct utterance *u,
+			   int64_t now, char *why, size_t why_len);
 static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples);
 
 static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
@@ -445,7 +456,7 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		return;
 	}
 	const struct vm_model *m = s->cfg.model;
-	double rate = -1, channels = 1, lookahead_ms = s->cfg.lookahead_s * 1e3;
+	double rate = -1, channels = 1, lookahead_ms = -1;
 	const cJSON *jr = cJSON_GetObjectItemCaseSensitive(o, "sample_rate");
 	if (!cJSON_IsNumber(jr)) {
 		errorf(s, conn, VM_ERR_BAD_FIELD, "start: sample_rate (Hz) is required");
@@ -477,8 +488,15 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 	const char *emotion = field_string(s, conn, o, "start", "emotion", &ok);
 	const char *pacing = field_string(s, conn, o, "start", "pacing", &ok);
 	const char *output = field_string(s, conn, o, "start", "output", &ok);
+	const char *phonemes = field_string(s, conn, o, "start", "phonemes", &ok);
 	if (!ok)
 		return;
+	if (phonemes && strcmp(phonemes, "client") && strcmp(phonemes, "recognize")) {
+		errorf(s, conn, VM_ERR_BAD_FIELD,
+		       "start: phonemes must be \"client\" (sent by the producer) or \"recognize\" "
+		       "(found in the audio)");
+		return;
+	}
 	int profile = m->default_profile, emo = m->default_emotion;
 	if (voice && vm_model_profile(m, voice, &profile) < 0) {
 		errorf(s, conn, VM_ERR_BAD_FIELD, "start: no voice profile '%.40s' (auto, male, "
@@ -507,9 +525,20 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 	if (s->state != IDLE) /* the producer starts over */
 		finish_utterance(s, "restart");
 	const cJSON *jf = cJSON_GetObjectItemCaseSensitive(o, "frames");
-	if (begin_utterance(s, conn, rate, strcmp(enc, "s16le") ? F32LE : S16LE, lookahead_ms / 1e3,
-			    emo, profile, pacing && !strcmp(pacing, "asap"), now) < 0) {
-		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: out of memory");
+	struct utterance u = {
+		.rate = rate,
+		.enc = strcmp(enc, "s16le") ? F32LE : S16LE,
+		.emotion = emo,
+		.profile = profile,
+		.asap = pacing && !strcmp(pacing, "asap"),
+		.recognise = phonemes && !strcmp(phonemes, "recognize"),
+	};
+	u.lookahead_s = lookahead_ms >= 0 ? lookahead_ms / 1e3
+			: u.recognise ? VM_PIPELINE_RECOGNISE_LOOKAHEAD_S
+				      : s->cfg.lookahead_s;
+	char why[300];
+	if (begin_utterance(s, conn, &u, now, why, sizeof why) < 0) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: %s", why);
 		return;
 	}
 	/* every connection receives frames, but a producer that declines */
@@ -519,25 +548,26 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		send_ready(s, s->cons[i].conn);
 }
 
-static int begin_utterance(struct vm_session *s, void *producer, double rate, enum encoding enc,
-			   double lookahead_s, int emo, int profile, bool asap, int64_t now)
+static int begin_utterance(struct vm_session *s, void *producer, const struct utterance *u,
+			   int64_t now, char *why, size_t why_len)
 {
 	struct vm_pipeline_config pc;
-	vm_pipeline_config_init(&pc, s->cfg.model, rate);
+	vm_pipeline_config_init(&pc, s->cfg.model, u->rate);
 	pc.fps = s->cfg.fps;
-	pc.lookahead_s = lookahead_s;
-	pc.emotion = emo;
-	pc.profile = profile;
+	pc.lookahead_s = u->lookahead_s;
+	pc.emotion = u->emotion;
+	pc.profile = u->profile;
 	pc.max_events = s->cfg.max_events;
-	char why[200];
-	int r = s->p ? vm_pipeline_restart(s->p, &pc, why, sizeof why)
-		     : vm_pipeline_new(&pc, &s->p, why, sizeof why);
+	pc.recognise = u->recognise;
+	int r = s->p ? vm_pipeline_restart(s->p, &pc, why, why_len)
+		     : vm_pipeline_new(&pc, &s->p, why, why_len);
 	if (r < 0)
 		return r;
-	s->rate = rate;
-	s->enc = enc;
-	s->lookahead = lookahead_s;
-	s->asap = asap;
+	s->rate = u->rate;
+	s->enc = u->enc;
+	s->lookahead = u->lookahead_s;
+	s->asap = u->asap;
+	s->recognise = u->recognise;
 	s->samples = s->analysed = 0;
 	s->finished = false;
 	s->pending_len = 0;
@@ -551,15 +581,24 @@ static int begin_utterance(struct vm_session *s, void *producer, double rate, en
 	return 0;
 }
 
-int vm_session_start_local(struct vm_session *s, double rate, int64_t now)
+int vm_session_start_local(struct vm_session *s, double rate, bool recognise, int64_t now,
+			   char *why, size_t why_len)
 {
 	const struct vm_model *m = s->cfg.model;
 	if (s->state != IDLE)
 		finish_utterance(s, "restart");
 	s->local = true;
-	if (begin_utterance(s, NULL, rate, F32LE, s->cfg.lookahead_s, m->default_emotion,
-			    m->default_profile, false, now) < 0)
-		return -ENOMEM;
+	struct utterance u = {
+		.rate = rate,
+		.enc = F32LE,
+		.lookahead_s = recognise ? VM_PIPELINE_RECOGNISE_LOOKAHEAD_S : s->cfg.lookahead_s,
+		.emotion = m->default_emotion,
+		.profile = m->default_profile,
+		.recognise = recognise,
+	};
+	int e = begin_utterance(s, NULL, &u, now, why, why_len);
+	if (e < 0)
+		return e;
 	for (size_t i = 0; i < s->n_cons; i++)
 		send_ready(s, s->cons[i].conn);
 	return 0;
@@ -604,6 +643,12 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_
 {
 	if (!is_producer(s, conn, "phonemes"))
 		return;
+	if (s->recognise) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED,
+		       "phonemes: session %s recognises its phonemes in the audio (start it with "
+		       "\"phonemes\": \"client\" to send them)", s->id);
+		return;
+	}
 	s->last_input_ns = now;
 	enum vm_alphabet alpha = VM_ALPHA_SAMPA;
 	bool ok = true;

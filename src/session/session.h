@@ -99,10 +99,13 @@ void vm_session_writable(struct vm_session *s, void *conn);
 bool vm_session_expired(const struct vm_session *s, int64_t now_ns);
 
 /* A session fed by the capture device rather than a connection: starts an
- * utterance at `rate` (realtime pacing, the configured defaults), takes
- * float samples, and ends it (the device stopped).  Any client of such a
- * session may send phonemes and emotions. */
-int vm_session_start_local(struct vm_session *s, double rate, int64_t now_ns);
+ * utterance at `rate` (realtime pacing, the configured defaults; with
+ * `recognise` the phonemes are found in the audio), takes float samples, and
+ * ends it (the device stopped).  Any client of such a session may send
+ * emotions, and phonemes when it does not recognise them.  0, or a
+ * negative errno with the reason. */
+int vm_session_start_local(struct vm_session *s, double rate, bool recognise, int64_t now_ns,
+			   char *why, size_t why_len);
 void vm_session_local_audio(struct vm_session *s, const float *x, size_t n, int64_t now_ns);
 void vm_session_end_local(struct vm_session *s, const char *reason);
 

@@ -1,0 +1,801 @@
+/* The phone recogniser on PocketSphinx (Debian's 0.8+5prealpha): the
+ * allphone search with context-independent phones over the phone language
+ * model of pocketsphinx-en-us, fed 16 kHz audio (8-48 kHz is resampled
+ * here), decided incrementally.
+ *
+ * Determinism.  Input is cut into blocks of our own (20 ms at the caller's
+ * rate) before it reaches the resampler, and the 16 kHz stream into 20 ms
+ * blocks before it reaches the decoder, so that both see the same calls
+ * however the caller cut the audio.  After each decoder block the partial
+ * segmentation of the running utterance (ps_seg_iter, a Viterbi backtrace
+ * from the best state of the last frame; it works mid-utterance in
+ * 5prealpha) is read, and every segment whose end lies delay_s behind the
+ * audio edge is final: it is queued, in time order, and never taken back.
+ * What is queued is a function of the samples only.
+ *
+ * Long streams.  The decoder's history and each backtrace grow with the
+ * utterance, so the utterance is restarted: in a pause that the search has
+ * settled on, or after MAX_UTT_S at the last settled phone boundary.  The
+ * audio from the restart point on is decoded again by the new utterance, so
+ * the boundary is cut in silence (or between phones) rather than at the
+ * edge, and media time stays continuous.  Where to restart is read from the
+ * segmentation alone, never from delay_s or the caller, so it is the same
+ * for every chunking and every delay.
+ *
+ * 5prealpha quirks handled here (measured, see the tests):
+ *   - ps_seg_frames() adds acmod's stream offset, which the front end's
+ *     voice-activity bookkeeping sets to a wrong value from the second
+ *     utterance of a stream on (the previous utterance's frames less the
+ *     VAD's pre-speech frames): each utterance starts its own stream
+ *     (ps_start_stream), which makes the offset 0;
+ *   - -remove_silence (default yes) drops frames the VAD calls silence, so
+ *     frame indices would no longer be time: off;
+ *   - the first history entry of an utterance never appears in the
+ *     backtrace (its successor starts at frame 0 instead), harmless.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include <pocketsphinx.h>
+
+#include "visemed/recognise.h"
+
+#define MODEL_DIR "/usr/share/pocketsphinx/model/en-us/en-us"
+#define PHONE_LM "/usr/share/pocketsphinx/model/en-us/en-us-phone.lm.bin"
+#define INSTALL_HINT "apt-get install pocketsphinx-en-us"
+
+#define RATE 16000         /* the model's rate */
+#define FRAME 160          /* samples per frame at RATE (-frate 100) */
+#define BLOCK 320          /* the audio a restart decodes again, per call */
+#define IN_BLOCK_S 0.02    /* decisions every 20 ms of the caller's audio */
+/* A frame's window (410 samples, -wlen 0.025625) starts FRAME * i; its
+ * centre is 205 samples in, so the boundary between frames i - 1 and i lies
+ * 125 samples past FRAME * i.  Measured on espeak-ng speech: +1.6 points of
+ * frame-class agreement against no offset. */
+#define CENTRE_OFFSET 125
+/* The shortest phone the search makes: three states, a frame each. */
+#define MIN_PIECE (3 * FRAME)
+
+/* Utterance restarts (measured in bench/bench_recognise.c): */
+#define GUARD_S 0.30    /* a restart point lies this far behind the decoder's edge */
+#define PAUSE_S 0.20    /* a pause at least this long (before the guard) ... */
+#define MIN_UTT_S 2.0   /* ... in an utterance at least this long restarts it */
+#define MAX_UTT_S 8.0   /* longer utterances restart at a phone boundary */
+#define MAX_DELAY_S 30.0
+
+struct seg {
+	char sym[8];
+	int64_t s, e; /* RATE samples from the stream's start */
+};
+
+struct vm_recogniser {
+	struct vm_recogniser_config cfg;
+	ps_decoder_t *ps;
+	/* The cepstral mean as ps_init() leaves it, put back by reset so that
+	 * a reset recogniser decodes as a new one. */
+	cmn_t *cmn;
+	mfcc_t *cmn_mean0, *cmn_sum0;
+	int32 cmn_nframe0;
+	cmn_type_t cmn_type0;
+
+	/* caller's rate -> RATE */
+	struct resampler *rs; /* NULL at RATE */
+	float *in, *out;
+	size_t in_n, in_block, out_cap;
+	uint64_t in_total; /* caller's samples taken in whole blocks */
+	uint64_t pushed;   /* caller's samples pushed */
+
+	/* The running utterance: its RATE audio from its start u0 on, of
+	 * which `fed` samples went to the decoder. */
+	int16_t *utt;
+	size_t utt_n, utt_cap, fed;
+	int64_t u0;
+	int64_t done; /* end of the last final phoneme */
+
+	/* The segmentation after the last decoder block, and in front of it
+	 * what the previous utterance left not final before the restart. */
+	struct seg *seg, *carry;
+	size_t seg_n, seg_cap, carry_n, carry_cap;
+
+	struct vm_recognised *q; /* final phonemes not taken yet */
+	size_t q_head, q_n, q_cap;
+
+	bool in_utt, finished;
+	int err; /* a decoder failure sticks */
+};
+
+/* ---- resampling to RATE ----
+ *
+ * A windowed-sinc interpolator of our own rather than libsoxr: soxr filters
+ * in FFT blocks, and its output trails the input by up to 115 ms at 8 kHz
+ * and 36 ms at 48 kHz (HQ; 13 and 4 ms at LQ with the smallest blocks, whose
+ * passband ends at 5.4 kHz).  The recogniser decides at the input's edge, so
+ * every millisecond the decoder trails it is lookahead lost: at a 0.15 s
+ * delay 74 % of the 48 kHz phonemes stayed unchanged through soxr HQ, 91 %
+ * with this kernel, the same as audio made 16 kHz beforehand.  Here output
+ * sample k (input time k * step) is made as soon as the input reaches
+ * k * step + half: 1.1 ms at 22.05-48 kHz, 2.2 ms at 8 kHz.  Each output
+ * sample is a function of the input samples alone, whatever the blocks. */
+#define RS_ZEROS 16    /* zero crossings of the kernel each side */
+#define RS_PHASES 256  /* table entries per zero crossing */
+#define RS_CUTOFF 0.92 /* of the lower rate's Nyquist frequency */
+#define RS_BETA 7.0    /* Kaiser window: sidelobes near -70 dB */
+
+struct resampler {
+	double step; /* input samples per output sample */
+	double fc;   /* cutoff, as a fraction of the input's Nyquist frequency */
+	double half; /* the kernel's half width, input samples */
+	float tab[RS_ZEROS * RS_PHASES + 2];
+	float *x; /* input samples x0 ... x0 + xn - 1 */
+	size_t xn, xcap;
+	int64_t x0;
+	uint64_t k; /* next output sample */
+};
+
+static double bessel_i0(double x)
+{
+	double sum = 1.0, term = 1.0, q = x * x / 4.0;
+	for (int k = 1; k < 200 && term > sum * 1e-17; k++) {
+		term *= q / ((double)k * k);
+		sum += term;
+	}
+	return sum;
+}
+
+static struct resampler *rs_new(double rate, size_t block)
+{
+	struct resampler *z = calloc(1, sizeof *z);
+	if (!z)
+		return NULL;
+	z->step = rate / RATE;
+	z->fc = RS_CUTOFF * (rate > RATE ? RATE / rate : 1.0);
+	z->half = RS_ZEROS / z->fc;
+	for (size_t i = 0; i < sizeof z->tab / sizeof *z->tab; i++) {
+		double u = (double)i / RS_PHASES, v = u / RS_ZEROS;
+		double sinc = u == 0 ? 1.0 : sin(M_PI * u) / (M_PI * u);
+		double w = v < 1 ? bessel_i0(RS_BETA * sqrt(1 - v * v)) / bessel_i0(RS_BETA) : 0;
+		z->tab[i] = (float)(sinc * w);
+	}
+	z->xcap = block + (size_t)(2 * z->half) + 8;
+	if (!(z->x = malloc(z->xcap * sizeof *z->x))) {
+		free(z);
+		return NULL;
+	}
+	return z;
+}
+
+static void rs_free(struct resampler *z)
+{
+	if (z)
+		free(z->x);
+	free(z);
+}
+
+static void rs_clear(struct resampler *z)
+{
+	z->xn = 0;
+	z->x0 = 0;
+	z->k = 0;
+}
+
+/* Output sample k; input outside what is kept is 0 (before the stream and,
+ * at its end, after it). */
+static float rs_one(const struct resampler *z, uint64_t k)
+{
+	double t = (double)k * z->step, acc = 0;
+	int64_t lo = (int64_t)ceil(t - z->half), hi = (int64_t)floor(t + z->half);
+	if (lo < z->x0)
+		lo = z->x0;
+	if (hi >= z->x0 + (int64_t)z->xn)
+		hi = z->x0 + (int64_t)z->xn - 1;
+	for (int64_t n = lo; n <= hi; n++) {
+		double u = fabs(t - (double)n) * z->fc * RS_PHASES;
+		size_t i = (size_t)u;
+		if (i >= RS_ZEROS * RS_PHASES)
+			continue;
+		double f = u - (double)i;
+		acc += z->x[n - z->x0] * (z->tab[i] + f * (z->tab[i + 1] - z->tab[i]));
+	}
+	return (float)(acc * z->fc);
+}
+
+/* Takes n input samples and writes to out the output samples they complete
+ * (all up to the input's end, when `end`); returns their count. */
+static size_t rs_run(struct resampler *z, const float *x, size_t n, bool end, float *out,
+		     size_t cap)
+{
+	/* Keep what the next output sample still needs, then append. */
+	int64_t need = (int64_t)ceil((double)z->k * z->step - z->half);
+	if (need > z->x0) {
+		size_t drop = (size_t)(need - z->x0) < z->xn ? (size_t)(need - z->x0) : z->xn;
+		memmove(z->x, z->x + drop, (z->xn - drop) * sizeof *z->x);
+		z->xn -= drop;
+		z->x0 += (int64_t)drop;
+	}
+	if (n)
+		memcpy(z->x + z->xn, x, n * sizeof *x);
+	z->xn += n;
+	int64_t have = z->x0 + (int64_t)z->xn;
+	size_t m = 0;
+	while (m < cap) {
+		double t = (double)z->k * z->step;
+		if (end ? t >= (double)have : floor(t + z->half) >= (double)have)
+			break;
+		out[m++] = rs_one(z, z->k++);
+	}
+	return m;
+}
+
+void vm_recogniser_config_init(struct vm_recogniser_config *c, double sample_rate_hz)
+{
+	if (!c)
+		return;
+	c->sample_rate_hz = sample_rate_hz;
+	c->model_dir = NULL;
+	c->phone_lm = NULL;
+	c->delay_s = 0.15;
+}
+
+__attribute__((format(printf, 3, 4))) static void say(char *why, size_t why_len,
+							const char *fmt, ...)
+{
+	if (!why || !why_len)
+		return;
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(why, why_len, fmt, ap);
+	va_end(ap);
+}
+
+static int check(const struct vm_recogniser_config *c, char *why, size_t why_len)
+{
+	if (!(c->sample_rate_hz >= 8000 && c->sample_rate_hz <= 48000)) {
+		say(why, why_len, "sample rate %g Hz: the recogniser takes 8000 to 48000 Hz",
+		    c->sample_rate_hz);
+		return -EINVAL;
+	}
+	if (!(c->delay_s >= 0 && c->delay_s <= MAX_DELAY_S)) {
+		say(why, why_len, "delay %g s: the recogniser takes 0 to %g s", c->delay_s,
+		    MAX_DELAY_S);
+		return -EINVAL;
+	}
+	return 0;
+}
+
+/* The model's files, named before PocketSphinx tries them: it would say
+ * nothing useful (its log goes to /dev/null). */
+static int find_model(const char *dir, const char *lm, char *why, size_t why_len)
+{
+	char path[4096];
+	if ((size_t)snprintf(path, sizeof path, "%s/mdef", dir) >= sizeof path) {
+		say(why, why_len, "model folder %.100s...: path too long", dir);
+		return -EINVAL;
+	}
+	if (access(path, R_OK) != 0) {
+		say(why, why_len, "acoustic model %s is missing (%s)", dir, INSTALL_HINT);
+		return -ENOENT;
+	}
+	if (access(lm, R_OK) != 0) {
+		say(why, why_len, "phone language model %s is missing (%s)", lm, INSTALL_HINT);
+		return -ENOENT;
+	}
+	return 0;
+}
+
+static ps_decoder_t *make_decoder(const char *dir, const char *lm)
+{
+	/* Measured on espeak-ng speech (bench/bench_recognise.c): lw 1 to
+	 * 1.5 with beams of 1e-10 agree best; from lw 3 on the search loses
+	 * every path but silence within seconds at this beam.  The noise
+	 * removal of the front end (default on) is worth 1.3 points. */
+	const char *lw = getenv("VM_LW") ? getenv("VM_LW") : "1.0"; /* TEMP */
+	const char *bm = getenv("VM_BEAM") ? getenv("VM_BEAM") : "1e-10";
+	const char *pb = getenv("VM_PBEAM") ? getenv("VM_PBEAM") : bm;
+	const char *rn = getenv("VM_RN") ? getenv("VM_RN") : "yes";
+	cmd_ln_t *cfg = cmd_ln_init(NULL, ps_args(), TRUE, "-hmm", dir, "-allphone", lm,
+				    "-allphone_ci", "yes", "-beam", bm, "-pbeam", pb,
+				    "-lw", lw, "-remove_silence", "no", "-remove_noise", rn, "-logfn", "/dev/null",
+				    NULL);
+	if (!cfg)
+		return NULL;
+	ps_decoder_t *ps = ps_init(cfg);
+	cmd_ln_free_r(cfg); /* the decoder holds its own reference */
+	return ps;
+}
+
+static int save_cmn(struct vm_recogniser *r)
+{
+	feat_t *f = ps_get_feat(r->ps);
+	if (!f || !f->cmn_struct)
+		return 0;
+	cmn_t *c = f->cmn_struct;
+	r->cmn = c;
+	r->cmn_mean0 = malloc((size_t)c->veclen * sizeof *r->cmn_mean0);
+	r->cmn_sum0 = malloc((size_t)c->veclen * sizeof *r->cmn_sum0);
+	if (!r->cmn_mean0 || !r->cmn_sum0)
+		return -ENOMEM;
+	memcpy(r->cmn_mean0, c->cmn_mean, (size_t)c->veclen * sizeof *c->cmn_mean);
+	memcpy(r->cmn_sum0, c->sum, (size_t)c->veclen * sizeof *c->sum);
+	r->cmn_nframe0 = c->nframe;
+	r->cmn_type0 = f->cmn;
+	return 0;
+}
+
+static void restore_cmn(struct vm_recogniser *r)
+{
+	if (!r->cmn)
+		return;
+	memcpy(r->cmn->cmn_mean, r->cmn_mean0, (size_t)r->cmn->veclen * sizeof *r->cmn_mean0);
+	memcpy(r->cmn->sum, r->cmn_sum0, (size_t)r->cmn->veclen * sizeof *r->cmn_sum0);
+	r->cmn->nframe = r->cmn_nframe0;
+	ps_get_feat(r->ps)->cmn = r->cmn_type0;
+}
+
+static int start_utt(struct vm_recogniser *r)
+{
+	ps_start_stream(r->ps);
+	if (ps_start_utt(r->ps) < 0)
+		return -EIO;
+	r->in_utt = true;
+	return 0;
+}
+
+static int end_utt(struct vm_recogniser *r)
+{
+	if (!r->in_utt)
+		return 0;
+	r->in_utt = false;
+	return ps_end_utt(r->ps) < 0 ? -EIO : 0;
+}
+
+void vm_recogniser_free(struct vm_recogniser *r)
+{
+	if (!r)
+		return;
+	if (r->ps)
+		ps_free(r->ps);
+	rs_free(r->rs);
+	free(r->cmn_mean0);
+	free(r->cmn_sum0);
+	free(r->in);
+	free(r->out);
+	free(r->utt);
+	free(r->seg);
+	free(r->carry);
+	free(r->q);
+	free(r);
+}
+
+int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser **out,
+		      char *why, size_t why_len)
+{
+	if (!c || !out) {
+		say(why, why_len, "no configuration or no place for the recogniser");
+		return -EINVAL;
+	}
+	int e = check(c, why, why_len);
+	if (e < 0)
+		return e;
+	const char *dir = c->model_dir ? c->model_dir : MODEL_DIR;
+	const char *lm = c->phone_lm ? c->phone_lm : PHONE_LM;
+	if ((e = find_model(dir, lm, why, why_len)) < 0)
+		return e;
+
+	struct vm_recogniser *r = calloc(1, sizeof *r);
+	if (!r)
+		return -ENOMEM;
+	r->cfg = *c;
+	/* The paths are needed by ps_init() only: not kept, so that the
+	 * caller's strings need not outlive this call. */
+	r->cfg.model_dir = r->cfg.phone_lm = NULL;
+	e = -ENOMEM;
+	r->in_block = (size_t)lround(c->sample_rate_hz * IN_BLOCK_S);
+	r->in = malloc(r->in_block * sizeof *r->in);
+	/* A restart comes at MAX_UTT_S at the latest, checked every block. */
+	r->utt_cap = (size_t)(MAX_UTT_S * RATE) + 2 * (size_t)(IN_BLOCK_S * RATE) + 128;
+	r->utt = malloc(r->utt_cap * sizeof *r->utt);
+	if (!r->in || !r->utt)
+		goto fail;
+	if (c->sample_rate_hz != RATE) {
+		/* An input block completes at most this many output samples. */
+		r->out_cap = (size_t)ceil(r->in_block * RATE / c->sample_rate_hz) + 64;
+		r->rs = rs_new(c->sample_rate_hz, r->in_block);
+		r->out = malloc(r->out_cap * sizeof *r->out);
+		if (!r->rs || !r->out)
+			goto fail;
+	}
+	if (!(r->ps = make_decoder(dir, lm))) {
+		say(why, why_len,
+		    "PocketSphinx could not load the model in %s (apt-get install --reinstall "
+		    "pocketsphinx-en-us)",
+		    dir);
+		e = -EINVAL;
+		goto fail;
+	}
+	if ((e = save_cmn(r)) < 0 || (e = start_utt(r)) < 0)
+		goto fail;
+	*out = r;
+	return 0;
+fail:
+	vm_recogniser_free(r);
+	return e;
+}
+
+double vm_recogniser_delay_s(const struct vm_recogniser *r)
+{
+	return r ? r->cfg.delay_s : 0.0;
+}
+
+int vm_recogniser_reset(struct vm_recogniser *r)
+{
+	if (!r)
+		return -EINVAL;
+	end_utt(r); /* its result is of the stream left behind */
+	restore_cmn(r);
+	if (r->rs)
+		rs_clear(r->rs);
+	r->in_n = 0;
+	r->in_total = r->pushed = 0;
+	r->utt_n = r->fed = 0;
+	r->u0 = r->done = 0;
+	r->seg_n = r->carry_n = 0;
+	r->q_head = r->q_n = 0;
+	r->finished = false;
+	r->err = start_utt(r);
+	return r->err;
+}
+
+/* ---- final phonemes ---- */
+
+static int queue(struct vm_recogniser *r, const char *sym, int64_t s, int64_t e, double known)
+{
+	if (r->q_head > 0 && r->q_head == r->q_n)
+		r->q_head = r->q_n = 0;
+	if (r->q_n == r->q_cap) {
+		if (r->q_head > 0) {
+			memmove(r->q, r->q + r->q_head, (r->q_n - r->q_head) * sizeof *r->q);
+			r->q_n -= r->q_head;
+			r->q_head = 0;
+		} else {
+			size_t cap = r->q_cap ? 2 * r->q_cap : 64;
+			struct vm_recognised *q = realloc(r->q, cap * sizeof *q);
+			if (!q)
+				return -ENOMEM;
+			r->q = q;
+			r->q_cap = cap;
+		}
+	}
+	struct vm_recognised *v = &r->q[r->q_n++];
+	memset(v, 0, sizeof *v);
+	snprintf(v->symbol, sizeof v->symbol, "%s", sym);
+	v->start_s = (double)s / RATE;
+	v->end_s = (double)e / RATE;
+	v->known_s = known;
+	r->done = e;
+	return 0;
+}
+
+int vm_recogniser_next(struct vm_recogniser *r, struct vm_recognised *out)
+{
+	if (!r || !out || r->q_head == r->q_n)
+		return 0;
+	*out = r->q[r->q_head++];
+	return 1;
+}
+
+/* ---- the segmentation ---- */
+
+/* PocketSphinx's CI phone names are ARPAbet already; its silence and the
+ * noise fillers (+NSN+, +SPN+ ...) are all silence to a face. */
+static void symbol(const char *word, char out[8])
+{
+	if (!word || word[0] == '+' || !strcmp(word, "SIL") || strlen(word) > 7)
+		strcpy(out, "SIL");
+	else
+		strcpy(out, word);
+}
+
+static int append(struct seg **v, size_t *n, size_t *cap, const struct seg *g)
+{
+	if (*n == *cap) {
+		size_t c = *cap ? 2 * *cap : 256;
+		struct seg *w = realloc(*v, c * sizeof *w);
+		if (!w)
+			return -ENOMEM;
+		*v = w;
+		*cap = c;
+	}
+	(*v)[(*n)++] = *g;
+	return 0;
+}
+
+/* Reads the segmentation of the running utterance into r->seg, in RATE
+ * samples of the stream, after the carry of the restart; adjacent segments
+ * of one symbol merged. */
+static int read_segments(struct vm_recogniser *r)
+{
+	r->seg_n = 0;
+	for (size_t k = 0; k < r->carry_n; k++)
+		if (append(&r->seg, &r->seg_n, &r->seg_cap, &r->carry[k]) < 0)
+			return -ENOMEM;
+	for (ps_seg_t *it = ps_seg_iter(r->ps); it; it = ps_seg_next(it)) {
+		int sf, ef;
+		ps_seg_frames(it, &sf, &ef);
+		struct seg g;
+		symbol(ps_seg_word(it), g.sym);
+		g.s = r->u0 + (sf > 0 ? (int64_t)sf * FRAME + CENTRE_OFFSET : 0);
+		g.e = r->u0 + (int64_t)(ef + 1) * FRAME + CENTRE_OFFSET;
+		struct seg *prev = r->seg_n ? &r->seg[r->seg_n - 1] : NULL;
+		if (prev && g.s < prev->e)
+			g.s = prev->e;
+		if (g.e <= g.s)
+			continue;
+		if (prev && !strcmp(prev->sym, g.sym)) {
+			prev->e = g.e;
+			continue;
+		}
+		if (append(&r->seg, &r->seg_n, &r->seg_cap, &g) < 0) {
+			ps_seg_free(it);
+			return -ENOMEM;
+		}
+	}
+	return 0;
+}
+
+/* How much of the segmentation commit() makes final. */
+enum reach {
+	SETTLED, /* what ends by the limit, but the last segment (still growing) */
+	ALL,     /* everything up to the limit: the last segment ends there */
+};
+
+/* Makes final, in time order from r->done on, segments of the segmentation
+ * up to `limit`.  A segment that the search has moved back over r->done
+ * since leaves a remainder past it: if shorter than a phone can be
+ * (MIN_PIECE), it goes to the next segment, which then starts at r->done.
+ * A segment that ends before `floor` would be final later than the delay
+ * allows (the search moved its end back past where the previous block's
+ * limit was): it is made to end at floor, the next one starts there. */
+static int commit(struct vm_recogniser *r, int64_t limit, int64_t floor, enum reach reach,
+		  double known)
+{
+	size_t n = r->seg_n;
+	if (reach == ALL)
+		while (n > 0 && r->seg[n - 1].s >= limit)
+			n--;
+	for (size_t k = 0; k < n; k++) {
+		const struct seg *g = &r->seg[k];
+		bool last = k + 1 == n;
+		int64_t e = reach == ALL && (last || g->e > limit) ? limit : g->e;
+		if (e <= r->done)
+			continue;
+		if (e > limit || (reach == SETTLED && last))
+			break;
+		if (e < floor)
+			e = floor;
+		if (e - r->done < MIN_PIECE && !(reach == ALL && last))
+			continue;
+		int x = queue(r, g->sym, r->done, e, known);
+		if (x < 0)
+			return x;
+	}
+	if (reach == ALL && r->done < limit)
+		return queue(r, "SIL", r->done, limit, known);
+	return 0;
+}
+
+static double edge_s(const struct vm_recogniser *r)
+{
+	return (double)r->in_total / r->cfg.sample_rate_hz;
+}
+
+static int feed(struct vm_recogniser *r, size_t upto)
+{
+	while (r->fed < upto) {
+		size_t n = upto - r->fed < BLOCK ? upto - r->fed : BLOCK;
+		if (ps_process_raw(r->ps, r->utt + r->fed, n, FALSE, FALSE) < 0)
+			return -EIO;
+		r->fed += n;
+	}
+	return 0;
+}
+
+/* Ends the utterance at stream sample b (a frame boundary of it) and starts
+ * the next one there, decoding again the audio past b that the old one had
+ * seen.  What the old one found before b and is not final yet is carried in
+ * front of the new one's segmentation, to be final by the same rule as the
+ * rest (the part of a segment that b cuts then joins its continuation in
+ * the new utterance, if the same phone). */
+static int restart(struct vm_recogniser *r, int64_t b)
+{
+	int e = end_utt(r);
+	if (e < 0 || (e = read_segments(r)) < 0)
+		return e;
+	r->carry_n = 0;
+	int64_t covered = r->done;
+	for (size_t k = 0; k < r->seg_n && covered < b; k++) {
+		struct seg g = r->seg[k];
+		if (g.e <= covered)
+			continue;
+		if (g.s < covered)
+			g.s = covered;
+		if (g.e > b)
+			g.e = b;
+		if (append(&r->carry, &r->carry_n, &r->carry_cap, &g) < 0)
+			return -ENOMEM;
+		covered = g.e;
+	}
+	if (covered < b) {
+		struct seg g = {"SIL", covered, b};
+		if (append(&r->carry, &r->carry_n, &r->carry_cap, &g) < 0)
+			return -ENOMEM;
+	}
+	size_t skip = (size_t)(b - r->u0), fed = r->fed - skip;
+	memmove(r->utt, r->utt + skip, (r->utt_n - skip) * sizeof *r->utt);
+	r->utt_n -= skip;
+	r->u0 = b;
+	r->fed = 0;
+	if ((e = start_utt(r)) < 0 || (e = feed(r, fed)) < 0)
+		return e;
+	return read_segments(r);
+}
+
+/* Where to restart, from the segmentation alone: -1 for not now.  A pause:
+ * the part of a silence that lies GUARD_S behind the decoder's edge, if
+ * PAUSE_S long, is cut in its middle.  A long utterance: at the last phone
+ * boundary GUARD_S behind the edge. */
+static int64_t restart_point(const struct vm_recogniser *r)
+{
+	size_t n = r->seg_n;
+	int64_t edge = r->u0 + (int64_t)r->fed, settled = edge - (int64_t)(GUARD_S * RATE);
+	int64_t len = edge - r->u0;
+	if (len < (int64_t)(MIN_UTT_S * RATE))
+		return -1;
+	for (size_t k = n; k-- > 0;) {
+		const struct seg *g = &r->seg[k];
+		if (g->s >= settled)
+			continue;
+		if (strcmp(g->sym, "SIL"))
+			break;
+		int64_t e = g->e < settled ? g->e : settled;
+		if (e - g->s >= (int64_t)(PAUSE_S * RATE)) {
+			int64_t mid = (g->s + e) / 2;
+			return r->u0 + (mid - r->u0) / FRAME * FRAME;
+		}
+		break;
+	}
+	if (len < (int64_t)(MAX_UTT_S * RATE))
+		return -1;
+	int64_t b = settled;
+	for (size_t k = n; k-- > 0;)
+		if (r->seg[k].e <= settled) {
+			b = r->seg[k].e;
+			break;
+		}
+	b = r->u0 + (b - r->u0) / FRAME * FRAME;
+	if (b <= r->u0 + FRAME)
+		b = r->u0 + (settled - r->u0) / FRAME * FRAME;
+	return b;
+}
+
+/* After each decoder block: the segmentation, and whether to restart. */
+static int decide(struct vm_recogniser *r)
+{
+	int e = read_segments(r);
+	if (e < 0)
+		return e;
+	int64_t b = restart_point(r);
+	return b < 0 ? 0 : restart(r, b);
+}
+
+/* After each input block: what is final at the audio edge.  Whatever ended
+ * by the previous block's limit was final then, so the floor of the clamp
+ * is that limit. */
+static int settle(struct vm_recogniser *r)
+{
+	double known = edge_s(r);
+	double lim = (known - r->cfg.delay_s) * RATE;
+	double flo = lim - (double)r->in_block * RATE / r->cfg.sample_rate_hz;
+	return commit(r, lim > 0 ? (int64_t)floor(lim) : 0, flo > 0 ? (int64_t)ceil(flo) : 0,
+		      SETTLED, known);
+}
+
+/* ---- audio ---- */
+
+/* RATE audio into the utterance. */
+static void take16(struct vm_recogniser *r, const float *x, size_t n)
+{
+	for (size_t i = 0; i < n; i++) {
+		float v = x[i] * 32768.0f;
+		v = v > 32767.0f ? 32767.0f : v < -32768.0f ? -32768.0f : v;
+		r->utt[r->utt_n++] = (int16_t)lrintf(v);
+	}
+}
+
+/* One input block, resampled and decoded, then what is final; at the end
+ * (last), what is left of one, the resampler's tail, and no decision (the
+ * caller makes everything final).  The decoder gets all the audio there is
+ * at each block: what it has not seen when the block's decisions are made
+ * is lookahead lost (decoding in blocks of 320 at 22.05 kHz left 10 ms
+ * behind on average and cost 7 points of phonemes unchanged at 0.15 s). */
+static int take_block(struct vm_recogniser *r, const float *x, size_t n, bool last)
+{
+	r->in_total += n;
+	if (!r->rs) {
+		take16(r, x, n);
+	} else {
+		take16(r, r->out, rs_run(r->rs, x, n, false, r->out, r->out_cap));
+		for (size_t m; last && (m = rs_run(r->rs, NULL, 0, true, r->out, r->out_cap));)
+			take16(r, r->out, m);
+	}
+	int e = feed(r, r->utt_n);
+	if (e < 0 || last || (e = decide(r)) < 0)
+		return e;
+	return settle(r);
+}
+
+static int push(struct vm_recogniser *r, const float *f, const int16_t *s, size_t n)
+{
+	if (!r || (n > 0 && !f && !s))
+		return -EINVAL;
+	if (r->finished)
+		return -EPIPE;
+	if (r->err)
+		return r->err;
+	r->pushed += n;
+	for (size_t i = 0; i < n; i++) {
+		float v = f ? f[i] : (float)s[i] / 32768.0f;
+		r->in[r->in_n++] = isfinite(v) ? v : 0.0f;
+		if (r->in_n == r->in_block) {
+			r->in_n = 0;
+			int e = take_block(r, r->in, r->in_block, false);
+			if (e < 0)
+				return r->err = e;
+		}
+	}
+	return 0;
+}
+
+int vm_recogniser_push_f32(struct vm_recogniser *r, const float *x, size_t n)
+{
+	return push(r, x, NULL, n);
+}
+
+int vm_recogniser_push_s16(struct vm_recogniser *r, const int16_t *x, size_t n)
+{
+	return push(r, NULL, x, n);
+}
+
+int vm_recogniser_finish(struct vm_recogniser *r)
+{
+	if (!r)
+		return -EINVAL;
+	if (r->finished)
+		return 0;
+	if (r->err)
+		return r->err;
+	r->finished = true;
+	int e = 0;
+	if (r->in_n > 0 || r->rs)
+		e = take_block(r, r->in, r->in_n, true);
+	r->in_n = 0;
+	if (e == 0)
+		e = feed(r, r->utt_n);
+	if (e == 0)
+		e = end_utt(r);
+	if (e == 0)
+		e = read_segments(r);
+	if (e < 0)
+		return r->err = e;
+	/* The stream's end, in the caller's samples: the resampler's output
+	 * may be a sample short or long of it. */
+	double end_s = (double)r->pushed / r->cfg.sample_rate_hz;
+	int64_t end = (int64_t)llround(end_s * RATE);
+	if ((e = commit(r, end, 0, ALL, end_s)) < 0)
+		return r->err = e;
+	return 0;
+}

@@ -863,9 +863,13 @@ def test_whole_file_in_one_message():
 
 
 def have_recogniser():
-    """This build recognises phonemes (PocketSphinx and its model installed)."""
+    """This build recognises phonemes; False only when it says it has no
+    recogniser (any other failure of `align` fails the test)."""
     r = run("align", speech("hello").wav)
-    return r.returncode == 0
+    if r.returncode == 0:
+        return True
+    assert "no phone recogniser" in r.stderr, f"visemed align failed: {r.stderr[-2000:]}"
+    return False
 
 
 def test_recognising_session_equals_render():

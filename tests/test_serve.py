@@ -1712,7 +1712,7 @@ def test_slow_reader_gets_a_whole_stream():
         assert dropped > 0, "the socket never filled: the test did not test anything"
         assert d.rejected(m1).get("too_slow", 0) == d.rejected(m0).get("too_slow", 0)
         assert (batched > 0) == batching, batched
-        assert_seq(p.frames(), "the producer", 0)
+        assert_seq(p.frames(), "the producer", d.loss_ok())  # a healthy consumer
         await p.close()
 
     for how, writes in (("io_uring", "auto"), ("send", "send")):

@@ -11,7 +11,7 @@ bench/recognition_corpus.sh makes:
     /usr/bin/python3 bench/recognition.py --corpus /tmp/recog \
         [--visemed build/src/visemed] [--mode recognise|align|both] \
         [--json [FILE]] [--keep DIR] [--only SUBSTRING] [--repeat N] \
-        [--truth-lookahead MS]
+        [--truth-lookahead MS] [--test-lookahead MS]
 
 For each item of corpus.tsv it renders the truth frames
 
@@ -417,6 +417,9 @@ class Bench:
         self.truth_options = []
         if args.truth_lookahead is not None:
             self.truth_options = ["--lookahead", str(args.truth_lookahead)]
+        self.test_options = []
+        if args.test_lookahead is not None:
+            self.test_options = ["--lookahead", str(args.test_lookahead)]
 
     def render(self, out, wav, *rest):
         cmd = [self.visemed, "render", wav, *rest, "-q", "-o", out]
@@ -474,9 +477,10 @@ class Bench:
             rc, _, err, test_cpu = self.render(test_csv, wav, test_jsonl, "--alphabet", "espeak")
             aligned = test
         elif mode == "recognise":
-            rc, _, err, test_cpu = self.render(test_csv, wav)
+            rc, _, err, test_cpu = self.render(test_csv, wav, *self.test_options)
         else:
-            rc, _, err, test_cpu = self.render(test_csv, wav, "--text", it["text"])
+            rc, _, err, test_cpu = self.render(test_csv, wav, "--text", it["text"],
+                                               *self.test_options)
         if rc != 0:
             r["error"] = f"{mode} render failed: {first_line(err)}"
             return r
@@ -683,6 +687,9 @@ def main():
     ap.add_argument("--only", metavar="SUBSTRING", help="only the items whose id contains it")
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs of each render, the least CPU time kept (default 3)")
+    ap.add_argument("--test-lookahead", type=float, metavar="MS",
+                    help="render the recognised/aligned frames with this lookahead "
+                         "(default: the command's own)")
     ap.add_argument("--truth-lookahead", type=float, metavar="MS",
                     help="render the truth with this lookahead (default: render's own)")
     ap.add_argument("--self-check", metavar="MODE", help=argparse.SUPPRESS)

@@ -30,7 +30,10 @@ libev_dep = cc.find_library('ev', has_headers: ['ev.h'], required: get_option('l
 uring_dep = dependency('liburing', required: get_option('io_uring'))
 # The phone recogniser (include/visemed/recognise.h): PocketSphinx's allphone
 # search; without it recognise_none.c, whose constructor says what to install.
+# libsoxr resamples whole files for the forced aligner; the recogniser
+# resamples on its own, with less latency (recognise_pocketsphinx.c says why).
 pocketsphinx_dep = dependency('pocketsphinx', required: get_option('recognise'))
+soxr_dep = dependency('soxr', required: get_option('recognise'))
 python = find_program('/usr/bin/python3', 'python3')
 
 # each layer sets its own include path (src/meson.build)

@@ -248,7 +248,8 @@ static struct item join(struct item *it, size_t n)
 	size_t total = 0, nt = 0;
 	for (size_t i = 0; i < n; i++) {
 		if (it[i].a.rate != it[0].a.rate) {
-			fprintf(stderr, BENCH_NAME ": -j needs one rate (%s: %.0f Hz, %s: %.0f Hz)\n",
+			fprintf(stderr,
+				BENCH_NAME ": -j needs one rate (%s: %.0f Hz, %s: %.0f Hz)\n",
 				it[0].a.name, it[0].a.rate, it[i].a.name, it[i].a.rate);
 			exit(2);
 		}
@@ -299,14 +300,16 @@ static void time_creation(double rate)
 		rc += cpu_now() - t;
 	}
 	vm_recogniser_free(r);
-	printf("vm_recogniser_new + free at %.0f Hz: %.1f ms CPU, %.1f ms wall; reset: %.3f ms CPU\n",
-	       rate, 1e3 * (c1 - c0) / n, 1e3 * (w1 - w0) / n, 1e3 * rc / n);
+	printf(
+	    "vm_recogniser_new + free at %.0f Hz: %.1f ms CPU, %.1f ms wall; reset: %.3f ms CPU\n",
+	    rate, 1e3 * (c1 - c0) / n, 1e3 * (w1 - w0) / n, 1e3 * rc / n);
 }
 
 static void usage(void)
 {
-	fprintf(stderr, "usage: " BENCH_NAME
-			" [-d DELAY,...] [-R DELAY] [-c SAMPLES] [-j] [-l N] [-w S] FILE.wav ...\n");
+	fprintf(stderr,
+		"usage: " BENCH_NAME
+		" [-d DELAY,...] [-R DELAY] [-c SAMPLES] [-j] [-l N] [-w S] FILE.wav ...\n");
 	exit(2);
 }
 
@@ -374,7 +377,8 @@ int main(int argc, char **argv)
 	if (loops > 0) {
 		struct item big = repeat(&it[0], loops);
 		struct result r = {0};
-		printf("%d times the joined stream, %.0f s:\n", loops, (double)big.a.n / big.a.rate);
+		printf("%d times the joined stream, %.0f s:\n", loops,
+		       (double)big.a.n / big.a.rate);
 		run(&big.a, delays[0], chunk, window, &r);
 		struct rusage ru;
 		getrusage(RUSAGE_SELF, &ru);
@@ -386,8 +390,8 @@ int main(int argc, char **argv)
 	struct result *ref = calloc(n, sizeof *ref);
 	for (size_t i = 0; i < n; i++)
 		run(&it[i].a, ref_delay, chunk, 0, &ref[i]);
-	printf("%8s %9s %7s %7s %7s %7s %8s %10s %10s %9s\n", "delay_s", "xRT", "p50", "p90",
-	       "p99", "max", ">d+20ms", "unchanged", "+-10ms", "agree");
+	printf("%8s %9s %7s %7s %7s %7s %8s %10s %10s %9s\n", "delay_s", "xRT", "p50", "p90", "p99",
+	       "max", ">d+20ms", "unchanged", "+-10ms", "agree");
 	for (int d = 0; d < nd; d++) {
 		double cpu = 0, *lat = NULL;
 		size_t nl = 0, cap = 0, same = 0, total = 0, late = 0, phon = 0;

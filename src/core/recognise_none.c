@@ -18,11 +18,11 @@ void vm_recogniser_config_init(struct vm_recogniser_config *c, double sample_rat
 	c->sample_rate_hz = sample_rate_hz;
 	c->model_dir = NULL;
 	c->phone_lm = NULL;
-	c->delay_s = 0.15;
+	c->delay_s = 0.2;
 }
 
-int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser **out,
-		      char *why, size_t why_len)
+int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser **out, char *why,
+		      size_t why_len)
 {
 	if (why && why_len)
 		snprintf(why, why_len,

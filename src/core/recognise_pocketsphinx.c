@@ -3,35 +3,47 @@
  * model of pocketsphinx-en-us, fed 16 kHz audio (8-48 kHz is resampled
  * here), decided incrementally.
  *
- * Determinism.  Input is cut into blocks of our own (20 ms at the caller's
- * rate) before it reaches the resampler, and the 16 kHz stream into 20 ms
- * blocks before it reaches the decoder, so that both see the same calls
- * however the caller cut the audio.  After each decoder block the partial
- * segmentation of the running utterance (ps_seg_iter, a Viterbi backtrace
- * from the best state of the last frame; it works mid-utterance in
- * 5prealpha) is read, and every segment whose end lies delay_s behind the
- * audio edge is final: it is queued, in time order, and never taken back.
- * What is queued is a function of the samples only.
+ * Determinism.  The caller's audio is cut into blocks of our own, 20 ms at
+ * its rate; each block is resampled, everything the resampler has made is
+ * decoded, and then the recogniser decides.  So the decoder sees the same
+ * calls and the decisions fall at the same audio positions however the
+ * caller cut the audio.  Deciding reads the partial segmentation of the
+ * running utterance (ps_seg_iter: a Viterbi backtrace from the best state
+ * of the last frame; it works mid-utterance in 5prealpha) and makes final
+ * every segment that ends delay_s behind the audio edge: it is queued, in
+ * time order, and never taken back.  known_s is that edge.
+ *
+ * Finality.  A segment the search has not finished yet (the last one) is
+ * never final.  When the search moves a boundary back past where the
+ * previous block's limit was, the segment would be final more than one
+ * block after delay_s: its end is held at that limit instead (the next
+ * segment starts there), so that known_s - end_s <= delay_s + 20 ms always.
  *
  * Long streams.  The decoder's history and each backtrace grow with the
- * utterance, so the utterance is restarted: in a pause that the search has
- * settled on, or after MAX_UTT_S at the last settled phone boundary.  The
- * audio from the restart point on is decoded again by the new utterance, so
- * the boundary is cut in silence (or between phones) rather than at the
- * edge, and media time stays continuous.  Where to restart is read from the
- * segmentation alone, never from delay_s or the caller, so it is the same
- * for every chunking and every delay.
+ * utterance (without restarts: 0.039 x real time in the first 90 s of a
+ * stream, 0.21 after 10 minutes), so the utterance is restarted: in a
+ * pause that the search has settled on, or after MAX_UTT_S at the last
+ * settled phone boundary.  The audio from the restart point on is decoded
+ * again by the new utterance, so the cut lies in silence (or between
+ * phones) rather than at the edge, and media time stays continuous.  Where
+ * to restart is read from the segmentation alone, never from delay_s or the
+ * caller, so it is the same for every chunking and every delay.
  *
- * 5prealpha quirks handled here (measured, see the tests):
+ * 5prealpha quirks handled here:
  *   - ps_seg_frames() adds acmod's stream offset, which the front end's
- *     voice-activity bookkeeping sets to a wrong value from the second
- *     utterance of a stream on (the previous utterance's frames less the
- *     VAD's pre-speech frames): each utterance starts its own stream
- *     (ps_start_stream), which makes the offset 0;
- *   - -remove_silence (default yes) drops frames the VAD calls silence, so
- *     frame indices would no longer be time: off;
+ *     voice-activity bookkeeping sets wrong from the second utterance of a
+ *     stream on (the previous utterances' frames less the VAD's pre-speech
+ *     frames: segments of a second utterance start at frame 729 instead of
+ *     0): each utterance starts its own stream (ps_start_stream), which
+ *     makes the offset 0 (and restarts the noise estimate, at no measured
+ *     cost: re-using the decoder's stream with the offset taken off gave the
+ *     same figures);
+ *   - -remove_silence (default yes) drops the frames its VAD calls silence,
+ *     so frame indices would no longer be time: off;
  *   - the first history entry of an utterance never appears in the
- *     backtrace (its successor starts at frame 0 instead), harmless.
+ *     backtrace (its successor starts at frame 0 instead): harmless;
+ *   - the segment list of the last backtrace is never freed by ps_free()
+ *     (fixed upstream in 2018): tests/lsan.supp.
  */
 #include <errno.h>
 #include <math.h>
@@ -49,10 +61,10 @@
 #define PHONE_LM "/usr/share/pocketsphinx/model/en-us/en-us-phone.lm.bin"
 #define INSTALL_HINT "apt-get install pocketsphinx-en-us"
 
-#define RATE 16000         /* the model's rate */
-#define FRAME 160          /* samples per frame at RATE (-frate 100) */
-#define BLOCK 320          /* the audio a restart decodes again, per call */
-#define IN_BLOCK_S 0.02    /* decisions every 20 ms of the caller's audio */
+#define RATE 16000	/* the model's rate */
+#define FRAME 160	/* samples per frame at RATE (-frate 100) */
+#define BLOCK 320	/* the audio a restart decodes again, per call */
+#define IN_BLOCK_S 0.02 /* decisions every 20 ms of the caller's audio */
 /* A frame's window (410 samples, -wlen 0.025625) starts FRAME * i; its
  * centre is 205 samples in, so the boundary between frames i - 1 and i lies
  * 125 samples past FRAME * i.  Measured on espeak-ng speech: +1.6 points of
@@ -62,10 +74,10 @@
 #define MIN_PIECE (3 * FRAME)
 
 /* Utterance restarts (measured in bench/bench_recognise.c): */
-#define GUARD_S 0.30    /* a restart point lies this far behind the decoder's edge */
-#define PAUSE_S 0.20    /* a pause at least this long (before the guard) ... */
-#define MIN_UTT_S 2.0   /* ... in an utterance at least this long restarts it */
-#define MAX_UTT_S 8.0   /* longer utterances restart at a phone boundary */
+#define GUARD_S 0.25   /* a restart point lies this far behind the decoder's edge */
+#define PAUSE_S 0.15   /* a pause at least this long (before the guard) ... */
+#define MIN_UTT_S 2.0  /* ... in an utterance at least this long restarts it */
+#define MAX_UTT_S 10.0 /* longer utterances restart at a phone boundary */
 #define MAX_DELAY_S 30.0
 
 struct seg {
@@ -113,14 +125,16 @@ struct vm_recogniser {
  *
  * A windowed-sinc interpolator of our own rather than libsoxr: soxr filters
  * in FFT blocks, and its output trails the input by up to 115 ms at 8 kHz
- * and 36 ms at 48 kHz (HQ; 13 and 4 ms at LQ with the smallest blocks, whose
- * passband ends at 5.4 kHz).  The recogniser decides at the input's edge, so
- * every millisecond the decoder trails it is lookahead lost: at a 0.15 s
- * delay 74 % of the 48 kHz phonemes stayed unchanged through soxr HQ, 91 %
- * with this kernel, the same as audio made 16 kHz beforehand.  Here output
- * sample k (input time k * step) is made as soon as the input reaches
- * k * step + half: 1.1 ms at 22.05-48 kHz, 2.2 ms at 8 kHz.  Each output
- * sample is a function of the input samples alone, whatever the blocks. */
+ * and 36 ms at 48 kHz (HQ; 13 and 4 ms at LQ with 256-point blocks).  The
+ * recogniser decides at the input's edge, so every millisecond the decoder
+ * trails it is lookahead lost.  With the same decoder, the phonemes
+ * unchanged at a 0.15 s delay at 8 / 48 kHz: soxr HQ 30 / 78 %, soxr LQ with
+ * 256-point blocks 79 / 89 %, this kernel 84 / 88 % (and 16 kHz audio
+ * without resampling 91 %).  Here output sample k (input time k * step) is
+ * made as soon as the input reaches k * step + half: 1.1 ms at 22.05-48 kHz,
+ * 2.2 ms at 8 kHz.  Each output sample is a function of the input samples
+ * alone, whatever the blocks.  Flat to 6 kHz, -0.6 dB at 6.8 kHz (the top
+ * of the model's filter bank), below -70 dB from 8.5 kHz. */
 #define RS_ZEROS 16    /* zero crossings of the kernel each side */
 #define RS_PHASES 256  /* table entries per zero crossing */
 #define RS_CUTOFF 0.92 /* of the lower rate's Nyquist frequency */
@@ -238,11 +252,15 @@ void vm_recogniser_config_init(struct vm_recogniser_config *c, double sample_rat
 	c->sample_rate_hz = sample_rate_hz;
 	c->model_dir = NULL;
 	c->phone_lm = NULL;
-	c->delay_s = 0.15;
+	/* The delay after which 98 % of espeak-ng's phonemes are final
+	 * unchanged is 0.20 s at 22.05 and 48 kHz, 0.21 at 16 kHz and 0.22 at
+	 * 8 kHz (bench/bench_recognise.c); 0.2 is the most a recognising
+	 * pipeline's lookahead (0.25 s) leaves room for. */
+	c->delay_s = 0.2;
 }
 
-__attribute__((format(printf, 3, 4))) static void say(char *why, size_t why_len,
-							const char *fmt, ...)
+__attribute__((format(printf, 3, 4))) static void say(char *why, size_t why_len, const char *fmt,
+						      ...)
 {
 	if (!why || !why_len)
 		return;
@@ -289,18 +307,19 @@ static int find_model(const char *dir, const char *lm, char *why, size_t why_len
 
 static ps_decoder_t *make_decoder(const char *dir, const char *lm)
 {
-	/* Measured on espeak-ng speech (bench/bench_recognise.c): lw 1 to
-	 * 1.5 with beams of 1e-10 agree best; from lw 3 on the search loses
-	 * every path but silence within seconds at this beam.  The noise
-	 * removal of the front end (default on) is worth 1.3 points. */
-	const char *lw = getenv("VM_LW") ? getenv("VM_LW") : "1.0"; /* TEMP */
-	const char *bm = getenv("VM_BEAM") ? getenv("VM_BEAM") : "1e-10";
-	const char *pb = getenv("VM_PBEAM") ? getenv("VM_PBEAM") : bm;
-	const char *rn = getenv("VM_RN") ? getenv("VM_RN") : "yes";
+	/* Measured with bench/bench_recognise.c on 13 espeak-ng utterances at
+	 * 8, 16, 22.05 and 48 kHz: beams of 1e-8 agree with espeak-ng's
+	 * phonemes as well as 1e-10 to 1e-15 do (frame classes within 0.3
+	 * points), cost 0.036 instead of 0.043 x real time and settle sooner
+	 * (unchanged at a 0.15 s delay: +1.7 to 2 points); lw 0.7 settles
+	 * sooner than 1.0 (+1.1 to 1.4 points) for the same agreement (within
+	 * 0.5), 1.5 and 2 are worse on both, and from lw 3 on the search loses
+	 * every path but silence within seconds.  The front end's noise
+	 * removal (default on) is worth 0.8 to 4 points of agreement at 16 to
+	 * 48 kHz (at 8 kHz it costs 1). */
 	cmd_ln_t *cfg = cmd_ln_init(NULL, ps_args(), TRUE, "-hmm", dir, "-allphone", lm,
-				    "-allphone_ci", "yes", "-beam", bm, "-pbeam", pb,
-				    "-lw", lw, "-remove_silence", "no", "-remove_noise", rn, "-logfn", "/dev/null",
-				    NULL);
+				    "-allphone_ci", "yes", "-beam", "1e-8", "-pbeam", "1e-8", "-lw",
+				    "0.7", "-remove_silence", "no", "-logfn", "/dev/null", NULL);
 	if (!cfg)
 		return NULL;
 	ps_decoder_t *ps = ps_init(cfg);
@@ -371,8 +390,8 @@ void vm_recogniser_free(struct vm_recogniser *r)
 	free(r);
 }
 
-int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser **out,
-		      char *why, size_t why_len)
+int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser **out, char *why,
+		      size_t why_len)
 {
 	if (!c || !out) {
 		say(why, why_len, "no configuration or no place for the recogniser");
@@ -550,7 +569,7 @@ static int read_segments(struct vm_recogniser *r)
 /* How much of the segmentation commit() makes final. */
 enum reach {
 	SETTLED, /* what ends by the limit, but the last segment (still growing) */
-	ALL,     /* everything up to the limit: the last segment ends there */
+	ALL,	 /* everything up to the limit: the last segment ends there */
 };
 
 /* Makes final, in time order from r->done on, segments of the segmentation

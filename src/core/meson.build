@@ -32,6 +32,19 @@ if pocketsphinx_dep.found()
 else
   core_sources += files('recognise_none.c')
 endif
+# The forced aligner (include/visemed/align.h): PocketSphinx's grammar search
+# and libsoxr for 8-48 kHz, espeak-ng (when built in) for the words the
+# dictionary lacks; else align_none.c, whose constructor says what to install.
+if pocketsphinx_dep.found() and soxr_dep.found()
+  core_sources += files('align_pocketsphinx.c')
+  core_deps += soxr_dep
+  if espeak_dep.found()
+    core_deps += declare_dependency(dependencies: espeak_dep,
+      compile_args: '-DVM_ALIGN_ESPEAK=1')
+  endif
+else
+  core_sources += files('align_none.c')
+endif
 
 libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
   include_directories: [public_inc, util_inc],
@@ -46,6 +59,7 @@ core_dep = declare_dependency(link_with: libvisemed.get_static_lib(),
 
 install_headers(
   '../../include/visemed/visemed.h',
+  '../../include/visemed/align.h',
   '../../include/visemed/analyser.h',
   '../../include/visemed/coart.h',
   '../../include/visemed/encode.h',

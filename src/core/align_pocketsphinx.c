@@ -17,13 +17,15 @@
  * frame, and in a forced alignment that is often a wrong one: one that
  * lingers in a silence or a long phoneme while the audio goes on, and pays
  * for it only later, when it has to squeeze the rest of the text into too
- * few frames.  With PocketSphinx's default beams (-beam 1e-48, -wbeam
- * 7e-29) the right path was pruned, so that no path reached the grammar's
- * final state, in 11 of 13 espeak-ng utterances; at 1e-80 in 2 of 15; at
- * 1e-300 in none, at a cost still below 0.07 x real time (a grammar of one
- * text has few states alive at a time).  So the first search runs at
- * 1e-300, and the retry without any pruning at all (the exact Viterbi
- * path; its cost grows with phonemes x frames, hence a budget).
+ * few frames.  The right path was pruned, so that no path reached the
+ * grammar's final state, in this many of the 13 espeak-ng utterances of
+ * tests/test_align.c (without the dither below / with it): at
+ * PocketSphinx's default beams (-beam 1e-48, -wbeam 7e-29) 11 / 5, at
+ * 1e-80 7 / 2, at 1e-160 1 / 1, at 1e-300 none, at 0.024 x real time (a
+ * grammar of one text has few states alive at a time; 0.06 for 96 s in one
+ * call).  So the first search runs at 1e-300, and the retry without any
+ * pruning at all (the exact Viterbi path, which found every one of them;
+ * its cost grows with phonemes x frames, hence a budget).
  *
  * Options that matter: -remove_silence no (PocketSphinx's voice activity
  * detector would drop silent frames, and the frame numbers would no longer

@@ -70,3 +70,20 @@ if lws_dep.found() and portaudio_dep.found() and espeak_dep.found()
   test('capture', python, args: [files('test_capture.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 240)
 endif
+
+# The forced aligner: speech from libespeak-ng when the build has it; the
+# build's back end decides what the test expects.
+align_test_args = []
+align_test_deps = [core_dep, cmocka_dep]
+if pocketsphinx_dep.found() and soxr_dep.found()
+  align_test_args += '-DVM_TEST_ALIGN=1'
+  align_test_deps += soxr_dep
+endif
+if espeak_dep.found()
+  align_test_args += '-DVM_TEST_ESPEAK=1'
+  align_test_deps += espeak_dep
+endif
+test('align',
+  executable('test-align', 'test_align.c', dependencies: align_test_deps,
+    c_args: align_test_args),
+  protocol: 'tap', env: tap_env, timeout: 300)

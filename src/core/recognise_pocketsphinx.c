@@ -119,6 +119,10 @@ struct vm_recogniser {
 
 	bool in_utt, finished;
 	int err; /* a decoder failure sticks */
+	/* At the end: the stream's last RATE sample, and its end in the
+	 * caller's samples, which the last phoneme ends at exactly. */
+	int64_t end16;
+	double end_s;
 };
 
 /* ---- resampling to RATE ----
@@ -286,17 +290,28 @@ static int check(const struct vm_recogniser_config *c, char *why, size_t why_len
 }
 
 /* The model's files, named before PocketSphinx tries them: it would say
- * nothing useful (its log goes to /dev/null). */
-static int find_model(const char *dir, const char *lm, char *why, size_t why_len)
+ * nothing useful (its log goes to /dev/null).  model_dir is the acoustic
+ * model's folder (mdef, means ...) or, as visemed/recognise.h names
+ * Debian's, the package's folder that holds it as en-us/; the folder found
+ * goes to dir[]. */
+static int find_model(const char *model_dir, const char *lm, char dir[4096], char *why,
+		      size_t why_len)
 {
-	char path[4096];
-	if ((size_t)snprintf(path, sizeof path, "%s/mdef", dir) >= sizeof path) {
-		say(why, why_len, "model folder %.100s...: path too long", dir);
+	char path[4096 + 16];
+	if (strlen(model_dir) >= 4000) {
+		say(why, why_len, "model folder %.100s...: path too long", model_dir);
 		return -EINVAL;
 	}
+	snprintf(dir, 4096, "%s", model_dir);
+	snprintf(path, sizeof path, "%s/mdef", dir);
 	if (access(path, R_OK) != 0) {
-		say(why, why_len, "acoustic model %s is missing (%s)", dir, INSTALL_HINT);
-		return -ENOENT;
+		snprintf(path, sizeof path, "%s/en-us/mdef", model_dir);
+		if (access(path, R_OK) != 0) {
+			say(why, why_len, "acoustic model %s is missing (%s)", model_dir,
+			    INSTALL_HINT);
+			return -ENOENT;
+		}
+		snprintf(dir, 4096, "%s/en-us", model_dir);
 	}
 	if (access(lm, R_OK) != 0) {
 		say(why, why_len, "phone language model %s is missing (%s)", lm, INSTALL_HINT);
@@ -400,9 +415,9 @@ int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser
 	int e = check(c, why, why_len);
 	if (e < 0)
 		return e;
-	const char *dir = c->model_dir ? c->model_dir : MODEL_DIR;
 	const char *lm = c->phone_lm ? c->phone_lm : PHONE_LM;
-	if ((e = find_model(dir, lm, why, why_len)) < 0)
+	char dir[4096];
+	if ((e = find_model(c->model_dir ? c->model_dir : MODEL_DIR, lm, dir, why, why_len)) < 0)
 		return e;
 
 	struct vm_recogniser *r = calloc(1, sizeof *r);
@@ -415,8 +430,9 @@ int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser
 	e = -ENOMEM;
 	r->in_block = (size_t)lround(c->sample_rate_hz * IN_BLOCK_S);
 	r->in = malloc(r->in_block * sizeof *r->in);
-	/* A restart comes at MAX_UTT_S at the latest, checked every block. */
-	r->utt_cap = (size_t)(MAX_UTT_S * RATE) + 2 * (size_t)(IN_BLOCK_S * RATE) + 128;
+	/* A restart comes at MAX_UTT_S at the latest, checked every block;
+	 * the last block and the resampler's tail come on top. */
+	r->utt_cap = (size_t)(MAX_UTT_S * RATE) + 4 * (size_t)(IN_BLOCK_S * RATE) + 1024;
 	r->utt = malloc(r->utt_cap * sizeof *r->utt);
 	if (!r->in || !r->utt)
 		goto fail;
@@ -493,7 +509,7 @@ static int queue(struct vm_recogniser *r, const char *sym, int64_t s, int64_t e,
 	memset(v, 0, sizeof *v);
 	snprintf(v->symbol, sizeof v->symbol, "%s", sym);
 	v->start_s = (double)s / RATE;
-	v->end_s = (double)e / RATE;
+	v->end_s = r->finished && e == r->end16 ? r->end_s : (double)e / RATE;
 	v->known_s = known;
 	r->done = e;
 	return 0;
@@ -680,9 +696,11 @@ static int64_t restart_point(const struct vm_recogniser *r)
 			continue;
 		if (strcmp(g->sym, "SIL"))
 			break;
-		int64_t e = g->e < settled ? g->e : settled;
-		if (e - g->s >= (int64_t)(PAUSE_S * RATE)) {
-			int64_t mid = (g->s + e) / 2;
+		/* Only its part in this utterance: a silence that a restart
+		 * cut continues from the carry. */
+		int64_t s0 = g->s > r->u0 ? g->s : r->u0, e = g->e < settled ? g->e : settled;
+		if (e - s0 >= (int64_t)(PAUSE_S * RATE)) {
+			int64_t mid = (s0 + e) / 2;
 			return r->u0 + (mid - r->u0) / FRAME * FRAME;
 		}
 		break;
@@ -725,11 +743,28 @@ static int settle(struct vm_recogniser *r)
 
 /* ---- audio ---- */
 
-/* RATE audio into the utterance. */
+/* Dither for sample i of the stream (at RATE), in [-1, 1): a hash of i
+ * (splitmix64), so that it is the same whatever the chunks or restarts. */
+static float dither(uint64_t i)
+{
+	uint64_t z = i + 0x9e3779b97f4a7c15ull;
+	z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+	z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+	z ^= z >> 31;
+	return (float)((double)(z >> 11) / 4503599627370496.0 - 1.0);
+}
+
+/* RATE audio into the utterance, 16-bit, with +-DITHER of white noise:
+ * digital silence (a TTS engine's pauses, a gated microphone) leaves the
+ * filter bank's log energies at their floor, which the model has never
+ * seen.  Measured on espeak-ng speech: +2.5 points of class agreement at
+ * 16 to 48 kHz, +0.7 at 8 kHz, 0.5 to 1 point more phonemes unchanged; on
+ * speech with 20 dB of noise nothing changes. */
+#define DITHER 8.0f
 static void take16(struct vm_recogniser *r, const float *x, size_t n)
 {
 	for (size_t i = 0; i < n; i++) {
-		float v = x[i] * 32768.0f;
+		float v = x[i] * 32768.0f + DITHER * dither((uint64_t)(r->u0 + (int64_t)r->utt_n));
 		v = v > 32767.0f ? 32767.0f : v < -32768.0f ? -32768.0f : v;
 		r->utt[r->utt_n++] = (int16_t)lrintf(v);
 	}
@@ -812,9 +847,9 @@ int vm_recogniser_finish(struct vm_recogniser *r)
 		return r->err = e;
 	/* The stream's end, in the caller's samples: the resampler's output
 	 * may be a sample short or long of it. */
-	double end_s = (double)r->pushed / r->cfg.sample_rate_hz;
-	int64_t end = (int64_t)llround(end_s * RATE);
-	if ((e = commit(r, end, 0, ALL, end_s)) < 0)
+	r->end_s = (double)r->pushed / r->cfg.sample_rate_hz;
+	r->end16 = (int64_t)llround(r->end_s * RATE);
+	if ((e = commit(r, r->end16, 0, ALL, r->end_s)) < 0)
 		return r->err = e;
 	return 0;
 }

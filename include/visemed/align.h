@@ -89,7 +89,7 @@ void vm_aligner_config_init(struct vm_aligner_config *c, double sample_rate_hz);
 
 struct vm_aligner;
 
-/* Loads the model and the dictionary (about half a second).  -EINVAL for a
+/* Loads the model and the dictionary (about 0.25 s).  -EINVAL for a
  * bad configuration, -ENOENT when a model file is missing (the reason names
  * the path and `apt-get install pocketsphinx-en-us`), -ENOSYS in a build
  * without an aligner, -EIO when PocketSphinx refuses the model, -ENOMEM. */
@@ -98,8 +98,10 @@ int vm_aligner_new(const struct vm_aligner_config *c, struct vm_aligner **out, c
 void vm_aligner_free(struct vm_aligner *a);
 
 /* Receives each warning, one line without a newline: a word out of the
- * dictionary (and what was done with it), a search that failed and what
- * came instead.  `line` is valid during the call only. */
+ * dictionary (and what was done with it; 20 words named, then a count), a
+ * search that failed and what came instead, a text that seems not to match
+ * the audio, audio with nothing in it.  `line` is valid during the call
+ * only. */
 typedef void (*vm_align_warn_fn)(const char *line, void *arg);
 
 /* Aligns `text` to the n samples of x (mono, float, full scale 1, at the
@@ -114,8 +116,8 @@ int vm_align(struct vm_aligner *a, const float *x, size_t n, const char *text,
 
 /* How the last successful vm_align() came to its result. */
 enum vm_align_method {
-	VM_ALIGN_GRAMMAR,      /* the grammar search with wide beams */
-	VM_ALIGN_GRAMMAR_WIDE, /* its retry with wider beams */
+	VM_ALIGN_GRAMMAR,      /* the grammar search with very wide beams */
+	VM_ALIGN_GRAMMAR_WIDE, /* its retry without pruning */
 	VM_ALIGN_RECOGNISED,   /* phone recognition: not aligned to the text */
 };
 

@@ -43,7 +43,9 @@
  *   - the first history entry of an utterance never appears in the
  *     backtrace (its successor starts at frame 0 instead): harmless;
  *   - the segment list of the last backtrace is never freed by ps_free()
- *     (fixed upstream in 2018): tests/lsan.supp.
+ *     (fixed upstream in 2018): an empty utterance before it empties the
+ *     list, and the recogniser leaks nothing (LeakSanitizer, with no
+ *     suppression).
  */
 #include <errno.h>
 #include <math.h>
@@ -391,8 +393,15 @@ void vm_recogniser_free(struct vm_recogniser *r)
 {
 	if (!r)
 		return;
-	if (r->ps)
+	if (r->ps) {
+		/* 5prealpha's allphone search frees the segment list of its
+		 * last backtrace only at the next one, not in ps_free() (fixed
+		 * upstream in 2018): an empty utterance backtraces to nothing. */
+		end_utt(r);
+		if (ps_start_utt(r->ps) >= 0)
+			ps_end_utt(r->ps);
 		ps_free(r->ps);
+	}
 	rs_free(r->rs);
 	free(r->cmn_mean0);
 	free(r->cmn_sum0);

@@ -651,7 +651,64 @@ def test_say_cli():
     assert not failures, "\n".join(failures)
 
 
-tap.run([test_figure1_sequence, test_every_alphabet_same_visemes, test_textgrid_equals_jsonl,
+def test_phonemes_from_the_audio():
+    """render without PHONEMES (recognised), render --text (aligned to the
+    transcript) and align (both ways, JSON lines and TextGrid): real speech,
+    real PocketSphinx; what align prints renders back to the same frames as
+    render itself makes; the lips close on the bilabials of the aligned
+    render; bad transcripts get a clear error or a warning."""
+    ph, header, rows, d = say(BILABIAL_TEXT, "say-recognise")
+    wav = os.path.join(d, "speech.wav")
+    probe = run("align", wav)
+    if probe.returncode != 0 and "no phone recogniser" in probe.stderr:
+        raise tap.Skip("this build has no phone recogniser")
+    assert probe.returncode == 0, probe.stderr
+    mbp = header.index("MBP")
+    for how, opts in (("recognised", ()), ("aligned", ("--text", BILABIAL_TEXT))):
+        r = run("render", wav, *opts)
+        assert r.returncode == 0, f"render {how}: {r.stderr}"
+        h, got = parse_csv(r.stdout)
+        assert h == header and abs(len(got) - len(rows)) <= 1, (how, len(got), len(rows))
+        for row in got:
+            assert all(0.0 <= w <= 1.0 for w in row[3:]), (how, row)
+        opened = max(max(row[4:]) for row in got)
+        assert opened > 0.5, f"{how}: the mouth never opens ({opened})"
+        # what align prints, rendered, gives the same frames (aligned only:
+        # recognised phonemes arrive as the audio goes, JSON lines at once)
+        if how == "aligned":
+            for fmt in ("jsonl", "textgrid"):
+                out = os.path.join(d, f"aligned.{fmt}")
+                a = run("align", wav, "--text", BILABIAL_TEXT, "--format", fmt, "-o", out)
+                assert a.returncode == 0, a.stderr
+                back = run("render", wav, out, "--alphabet", "arpabet")
+                assert back.returncode == 0, back.stderr
+                _, again = parse_csv(back.stdout)
+                worst = max(abs(x - y) for ra, rb in zip(again, got) for x, y in zip(ra, rb))
+                assert len(again) == len(got) and worst < 1e-4, \
+                    f"align --format {fmt} renders differently (by {worst})"
+            # lips close for most bilabials of the truth
+            closed = total = 0
+            for item in ph:
+                if item["p"] not in ("p", "b", "m"):
+                    continue
+                total += 1
+                closed += any(item["start"] - 0.04 <= row[0] <= item["end"] + 0.04 and
+                              row[mbp] >= 0.3 for row in got)
+            print(f"# aligned: lips close for {closed} of {total} bilabials")
+            assert total >= 8 and closed >= total * 0.8, (closed, total)
+    lines = [json.loads(x) for x in probe.stdout.splitlines()]
+    assert lines and all(a["end"] > a["start"] for a in lines), lines[:3]
+    assert all(b["start"] >= a["end"] - 1e-9 for a, b in zip(lines, lines[1:]))
+    # bad transcripts: an error for nothing to align, a warning for a mismatch
+    r = run("render", wav, "--text", "   ")
+    assert r.returncode == 1 and "no word" in r.stderr, r.stderr
+    r = run("align", wav, "--text", "The weather is fine and the sea is calm today.")
+    assert r.returncode == 0 and "warning" in r.stderr, r.stderr
+    r = run("render", wav, os.path.join(d, "phonemes.jsonl"), "--text", "x")
+    assert r.returncode == 2 and "PHONEMES and --text" in r.stderr, r.stderr
+
+
+tap.run([test_phonemes_from_the_audio, test_figure1_sequence, test_every_alphabet_same_visemes, test_textgrid_equals_jsonl,
          test_bilabials_close_lips_on_tts, test_arousal_monotonic_on_tts,
          test_onset_lead_and_tail, test_short_consonants_deleted, test_diphthong_split,
          test_emotions_differ, test_json_format_matches_csv,

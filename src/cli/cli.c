@@ -5,6 +5,7 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "cli.h"
 
@@ -48,4 +49,41 @@ int vm_cli_usage(const char *usage, bool asked)
 {
 	fputs(usage, asked ? stdout : stderr);
 	return asked ? 0 : 2;
+}
+
+int vm_cli_transcript(const char *cmd, const char *text, const char *file, char **out)
+{
+	*out = NULL;
+	if (text && file) {
+		vm_cli_error(cmd, "--text and --text-file: give one of them");
+		return -1;
+	}
+	if (text) {
+		if (!(*out = strdup(text))) {
+			vm_cli_error(cmd, "out of memory");
+			return -1;
+		}
+		return 0;
+	}
+	if (!file)
+		return 0;
+	FILE *f = fopen(file, "rb");
+	if (!f) {
+		vm_cli_error(cmd, "%s: cannot open: %s", file, strerror(errno));
+		return -1;
+	}
+	size_t cap = 1 << 20;
+	char *buf = malloc(cap + 1);
+	size_t n = buf ? fread(buf, 1, cap + 1, f) : 0;
+	bool bad = ferror(f);
+	fclose(f);
+	if (!buf || bad || n > cap) {
+		vm_cli_error(cmd, "%s: %s", file,
+			     !buf ? "out of memory" : bad ? "read error" : "larger than 1 MiB");
+		free(buf);
+		return -1;
+	}
+	buf[n] = '\0';
+	*out = buf;
+	return 0;
 }

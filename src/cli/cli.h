@@ -20,6 +20,11 @@ void vm_cli_error(const char *cmd, const char *fmt, ...) __attribute__((format(p
  * stdout when asked for, else stderr) and returns the exit status. */
 int vm_cli_usage(const char *usage, bool asked);
 
+/* The transcript of --text T or --text-file F (at most 1 MiB) into *out,
+ * which the caller frees (NULL when neither was given).  0, or -1 after
+ * printing the error. */
+int vm_cli_transcript(const char *cmd, const char *text, const char *file, char **out);
+
 /* Parses a double option value; on failure prints an error and returns -1. */
 int vm_cli_double(const char *cmd, const char *opt, const char *text, double *out);
 int vm_cli_int(const char *cmd, const char *opt, const char *text, int *out);

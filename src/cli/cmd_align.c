@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "cli.h"
+#include "visemed/align.h"
 #include "visemed/recognise.h"
 #include "wav.h"
 
@@ -16,11 +17,15 @@ static const char usage[] =
 	"usage: visemed align [OPTIONS] AUDIO.wav\n"
 	"\n"
 	"The phonemes recognised in a mono WAV (US English phones, PocketSphinx),\n"
-	"in ARPAbet with their times: JSON lines {\"p\": \"AA\", \"start\": 0.12,\n"
-	"\"end\": 0.19} (seconds), or a Praat TextGrid with one tier \"phones\".\n"
+	"or with --text its transcript's phonemes aligned to it, in ARPAbet with\n"
+	"their times: JSON lines {\"p\": \"AA\", \"start\": 0.12, \"end\": 0.19}\n"
+	"(seconds), or a Praat TextGrid with one tier \"phones\".\n"
 	"`visemed render AUDIO.wav FILE --alphabet arpabet` renders them.\n"
 	"\n"
 	"options:\n"
+	"  --text T           the transcript: its words (CMU dictionary, else\n"
+	"                     espeak-ng's pronunciation) aligned to the audio\n"
+	"  --text-file F      the same, from a file\n"
 	"  --format F         jsonl (default) or textgrid\n"
 	"  -o, --output FILE  write to FILE instead of standard output\n"
 	"  -h, --help         this text\n";
@@ -44,8 +49,42 @@ static int keep(struct phones *ph, const struct vm_recognised *r)
 	return 0;
 }
 
-/* Every phoneme of the file, in time order. */
-static int recognise_file(const char *path, struct phones *ph, double *duration_s)
+static void align_warning(const char *line, void *arg)
+{
+	(void)arg;
+	fprintf(stderr, "visemed align: warning: %s\n", line);
+}
+
+/* The transcript's phonemes placed in the whole file. */
+static int align_file(struct vm_wav *w, const char *path, const char *text, struct phones *ph)
+{
+	uint64_t total = vm_wav_frames(w);
+	float *x = malloc((total ? total : 1) * sizeof *x);
+	if (!x) {
+		vm_cli_error("align", "out of memory");
+		return -ENOMEM;
+	}
+	size_t got = 0, n;
+	while (got < total && (n = vm_wav_read(w, x + got, total - got)) > 0)
+		got += n;
+	char why[400];
+	struct vm_aligner_config c;
+	vm_aligner_config_init(&c, vm_wav_rate_hz(w));
+	struct vm_aligner *a = NULL;
+	int e = vm_aligner_new(&c, &a, why, sizeof why);
+	if (e == 0)
+		e = vm_align(a, x, got, text, &ph->v, &ph->n, align_warning, NULL, why, sizeof why);
+	if (e < 0)
+		vm_cli_error("align", "%s: %s", path, why);
+	vm_aligner_free(a);
+	free(x);
+	return e;
+}
+
+/* Every phoneme of the file, in time order: recognised, or aligned from a
+ * transcript. */
+static int recognise_file(const char *path, const char *text, struct phones *ph,
+			  double *duration_s)
 {
 	char why[300];
 	struct vm_wav *w;
@@ -55,6 +94,11 @@ static int recognise_file(const char *path, struct phones *ph, double *duration_
 		return e;
 	}
 	*duration_s = (double)vm_wav_frames(w) / vm_wav_rate_hz(w);
+	if (text) {
+		e = align_file(w, path, text, ph);
+		vm_wav_close(w);
+		return e;
+	}
 	struct vm_recogniser_config c;
 	vm_recogniser_config_init(&c, vm_wav_rate_hz(w));
 	struct vm_recogniser *r = NULL;
@@ -85,7 +129,7 @@ static int recognise_file(const char *path, struct phones *ph, double *duration_
 static void write_jsonl(FILE *out, const struct phones *ph)
 {
 	for (size_t i = 0; i < ph->n; i++)
-		fprintf(out, "{\"p\": \"%s\", \"start\": %.3f, \"end\": %.3f}\n", ph->v[i].symbol,
+		fprintf(out, "{\"p\": \"%s\", \"start\": %.6f, \"end\": %.6f}\n", ph->v[i].symbol,
 			ph->v[i].start_s, ph->v[i].end_s);
 }
 
@@ -129,10 +173,12 @@ int vm_cmd_align(int argc, char **argv)
 	static const struct option opts[] = {
 		{"format", required_argument, NULL, 'f'},
 		{"output", required_argument, NULL, 'o'},
+		{"text", required_argument, NULL, 't'},
+		{"text-file", required_argument, NULL, 'T'},
 		{"help", no_argument, NULL, 'h'},
 		{NULL, 0, NULL, 0},
 	};
-	const char *format = "jsonl", *output = NULL;
+	const char *format = "jsonl", *output = NULL, *text = NULL, *text_file = NULL;
 	int c;
 	optind = 1;
 	while ((c = getopt_long(argc, argv, "o:h", opts, NULL)) != -1) {
@@ -142,6 +188,12 @@ int vm_cmd_align(int argc, char **argv)
 			break;
 		case 'o':
 			output = optarg;
+			break;
+		case 't':
+			text = optarg;
+			break;
+		case 'T':
+			text_file = optarg;
 			break;
 		case 'h':
 			return vm_cli_usage(usage, true);
@@ -157,9 +209,14 @@ int vm_cmd_align(int argc, char **argv)
 		vm_cli_error("align", "--format: want jsonl or textgrid, not '%s'", format);
 		return 2;
 	}
+	char *transcript;
+	if (vm_cli_transcript("align", text, text_file, &transcript) < 0)
+		return 2;
 	struct phones ph = {0};
 	double duration_s = 0.0;
-	if (recognise_file(argv[optind], &ph, &duration_s) < 0) {
+	int e = recognise_file(argv[optind], transcript, &ph, &duration_s);
+	free(transcript);
+	if (e < 0) {
 		free(ph.v);
 		return 1;
 	}

@@ -17,7 +17,8 @@ static const char usage[] =
 	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds) or a Praat\n"
 	"TextGrid (the \"phones\" tier, as the Montreal Forced Aligner writes).\n"
 	"Without PHONEMES they are recognised in the audio (US English phones),\n"
-	"as a recognising session of visemed serve would (default lookahead 250).\n"
+	"as a recognising session of visemed serve would (default lookahead 250),\n"
+	"or, given the transcript, aligned to it (--text, --text-file).\n"
 	"\n"
 	"CSV columns: time_s, f0_hz and intensity_db of the analysis frame at that\n"
 	"time, then one weight (0..1) per viseme, the rest viseme 'sil' included.\n"
@@ -31,6 +32,9 @@ static const char usage[] =
 	"  --format F        csv (default) or json (the protocol's messages, one per line)\n"
 	"  --clip-stats S    running (default, as live) or whole (the paper's\n"
 	"                    whole-file statistics; offline only)\n"
+	"  --text T          the transcript of the audio: its words' phonemes are\n"
+	"                    aligned to it instead of read from PHONEMES\n"
+	"  --text-file F     the same, from a file\n"
 	"  --model FILE      the model (default: the built-in config/model.json)\n"
 	"  -o, --output FILE write to FILE instead of standard output\n"
 	"  -q, --quiet       no warnings\n"
@@ -112,6 +116,8 @@ int vm_cmd_render(int argc, char **argv)
 	static const struct option opts[] = {
 		VM_CLI_COMMON_OPTIONS,
 		{"format", required_argument, NULL, 'f'},
+		{"text", required_argument, NULL, 't'},
+		{"text-file", required_argument, NULL, 'T'},
 		{"clip-stats", required_argument, NULL, 'c'},
 		{"output", required_argument, NULL, 'o'},
 		{"quiet", no_argument, NULL, 'q'},
@@ -119,7 +125,8 @@ int vm_cmd_render(int argc, char **argv)
 		{NULL, 0, NULL, 0},
 	};
 	struct vm_cli_common common = VM_CLI_COMMON_INIT;
-	const char *output = NULL, *format = "csv", *stats = "running";
+	const char *output = NULL, *format = "csv", *stats = "running", *text = NULL,
+		   *text_file = NULL;
 	bool quiet = false;
 	int c;
 	optind = 1;
@@ -135,6 +142,12 @@ int vm_cmd_render(int argc, char **argv)
 			break;
 		case 'c':
 			stats = optarg;
+			break;
+		case 't':
+			text = optarg;
+			break;
+		case 'T':
+			text_file = optarg;
 			break;
 		case 'o':
 			output = optarg;
@@ -154,6 +167,11 @@ int vm_cmd_render(int argc, char **argv)
 		return 2;
 	}
 	const char *phonemes = optind == argc - 2 ? argv[optind + 1] : NULL;
+	if (phonemes && (text || text_file)) {
+		vm_cli_error("render", "PHONEMES and --text: the phonemes come from one of them");
+		return 2;
+	}
+
 	if (strcmp(format, "csv") && strcmp(format, "json")) {
 		vm_cli_error("render", "--format: want csv or json, not '%s'", format);
 		return 2;
@@ -162,25 +180,33 @@ int vm_cmd_render(int argc, char **argv)
 		vm_cli_error("render", "--clip-stats: want running or whole, not '%s'", stats);
 		return 2;
 	}
+	char *transcript;
+	if (vm_cli_transcript("render", text, text_file, &transcript) < 0)
+		return 2;
 	struct vm_model *m;
-	if (vm_cli_model_options("render", common.model_path, &m) < 0)
+	if (vm_cli_model_options("render", common.model_path, &m) < 0) {
+		free(transcript);
 		return 1;
+	}
 	struct vm_render_opts o;
 	vm_render_opts_init(&o, m, "render");
 	o.format = strcmp(format, "json") ? VM_RENDER_CSV : VM_RENDER_JSON;
 	o.whole_clip_stats = !strcmp(stats, "whole");
 	if (quiet)
 		o.warnings = NULL;
-	if (!phonemes)
+	o.text = transcript;
+	if (!phonemes && !transcript)
 		o.lookahead_s = VM_PIPELINE_RECOGNISE_LOOKAHEAD_S;
 	if (vm_cli_common_apply("render", &common, m, &o) < 0) {
 		vm_model_unref(m);
+		free(transcript);
 		return 2;
 	}
 	FILE *out = stdout;
 	if (output && !(out = fopen(output, "w"))) {
 		vm_cli_error("render", "%s: cannot write: %s", output, strerror(errno));
 		vm_model_unref(m);
+		free(transcript);
 		return 1;
 	}
 	char why[512];
@@ -194,5 +220,6 @@ int vm_cmd_render(int argc, char **argv)
 		rc = 1;
 	}
 	vm_model_unref(m);
+	free(transcript);
 	return rc;
 }

@@ -14,6 +14,7 @@
 
 #include "phoneme_file.h"
 #include "render.h"
+#include "visemed/align.h"
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
 #include "wav.h"
@@ -55,6 +56,9 @@ struct render {
 	struct vm_phoneme_item item;
 	bool have_item, src_done;
 	double prev_end;
+	/* or aligned from a transcript, all before the first frame */
+	struct vm_recognised *aligned;
+	size_t n_aligned, next_aligned;
 };
 
 static int fail(struct render *r, int err, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
@@ -151,7 +155,7 @@ static int open_inputs(struct render *r, const char *wav_path)
 	r->total = vm_wav_frames(r->wav);
 	r->duration_s = (double)r->total / r->rate;
 	if (!r->phonemes_path)
-		return 0; /* the pipeline recognises them */
+		return 0; /* aligned (align_text) or recognised by the pipeline */
 	if ((e = vm_phoneme_file_open(r->phonemes_path, &r->src, inner, sizeof inner)) < 0)
 		return fail(r, e, "%s: %s", r->phonemes_path, inner);
 	return validate(r);
@@ -220,6 +224,55 @@ static int whole_clip_model(struct render *r, const char *wav_path, struct vm_mo
 	return 0;
 }
 
+static void align_warning(const char *line, void *arg)
+{
+	warn(arg, "%s", line);
+}
+
+/* The transcript's phonemes placed in the whole file (the audio is read
+ * once for it, then again for the frames). */
+static int align_text(struct render *r, const char *wav_path)
+{
+	float *x = malloc((r->total ? r->total : 1) * sizeof *x);
+	if (!x)
+		return fail(r, -ENOMEM, "out of memory (%llu samples)",
+			    (unsigned long long)r->total);
+	size_t got = 0, n;
+	while (got < r->total && (n = vm_wav_read(r->wav, x + got, r->total - got)) > 0)
+		got += n;
+	char inner[400];
+	struct vm_aligner_config c;
+	vm_aligner_config_init(&c, r->rate);
+	struct vm_aligner *a = NULL;
+	int e = vm_aligner_new(&c, &a, inner, sizeof inner);
+	if (e == 0)
+		e = vm_align(a, x, got, r->o->text, &r->aligned, &r->n_aligned, align_warning, r,
+			     inner, sizeof inner);
+	vm_aligner_free(a);
+	free(x);
+	if (e < 0)
+		return fail(r, e, "%s: %s", wav_path, inner);
+	/* the frames read the file again from its start */
+	vm_wav_close(r->wav);
+	r->wav = NULL;
+	char why[256];
+	if ((e = vm_wav_open(wav_path, &r->wav, why, sizeof why)) < 0)
+		return fail(r, e, "%s: %s", wav_path, why);
+	return 0;
+}
+
+/* Every aligned phoneme starting by media time t_s. */
+static void feed_aligned(struct render *r, double t_s)
+{
+	for (; r->next_aligned < r->n_aligned && r->aligned[r->next_aligned].start_s <= t_s;
+	     r->next_aligned++) {
+		const struct vm_recognised *a = &r->aligned[r->next_aligned];
+		enum vm_phone_class nearest = VM_PC_SILENCE;
+		vm_phone p = vm_phone_decode(VM_ALPHA_ARPABET, a->symbol, &nearest);
+		vm_pipeline_phoneme(r->p, p, nearest, a->start_s, a->end_s, NULL);
+	}
+}
+
 static int make_pipeline(struct render *r, const char *wav_path)
 {
 	const struct vm_render_opts *o = r->o;
@@ -233,7 +286,7 @@ static int make_pipeline(struct render *r, const char *wav_path)
 	c.lookahead_s = o->lookahead_s;
 	c.emotion = o->emotion;
 	c.profile = profile;
-	c.recognise = !r->phonemes_path;
+	c.recognise = !r->phonemes_path && !o->text;
 	char inner[300];
 	e = vm_pipeline_new(&c, &r->p, inner, sizeof inner);
 	if (m != o->model)
@@ -326,6 +379,8 @@ static int write_frames(struct render *r, FILE *out)
 		feed_audio(r, t + o->lookahead_s);
 		if (r->src)
 			feed_phonemes(r, t + o->lookahead_s);
+		else if (r->aligned)
+			feed_aligned(r, t + o->lookahead_s);
 		const char *text;
 		len = json ? vm_pipeline_frame_json(r->p, k, &text, NULL)
 			   : vm_pipeline_frame_csv(r->p, k, &text, NULL);
@@ -358,8 +413,11 @@ int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *
 	int e;
 	if (!(o->fps >= 1.0 && o->fps <= 1000.0))
 		e = fail(r, -EINVAL, "--fps must be between 1 and 1000");
-	else if ((e = open_inputs(r, wav_path)) == 0 && (e = make_pipeline(r, wav_path)) == 0)
+	else if ((e = open_inputs(r, wav_path)) == 0 &&
+		 (!o->text || (e = align_text(r, wav_path)) == 0) &&
+		 (e = make_pipeline(r, wav_path)) == 0)
 		e = write_frames(r, out);
+	free(r->aligned);
 	vm_pipeline_free(r->p);
 	vm_phoneme_file_close(r->src);
 	vm_wav_close(r->wav);

@@ -25,6 +25,9 @@ struct vm_render_opts {
 	enum vm_render_format format;
 	bool whole_clip_stats; /* the paper's whole-file statistics (offline only) */
 	FILE *warnings;        /* one line per warning; NULL: none */
+	/* A transcript to align to the audio (visemed/align.h) instead of a
+	 * phoneme file; NULL: none. */
+	const char *text;
 };
 
 /* Fills defaults from the model; warnings to stderr. */
@@ -33,7 +36,8 @@ void vm_render_opts_init(struct vm_render_opts *o, struct vm_model *model, const
 /* Renders to `out`: every error in the phoneme file is found before any
  * output, then warnings (unknown symbols, intervals clipped to the audio)
  * are written, and then the frames.  With phonemes_path NULL the phonemes
- * are recognised in the audio (visemed/recognise.h).  Returns 0, or a
+ * are aligned from o->text (visemed/align.h) or, without a text, recognised
+ * in the audio (visemed/recognise.h).  Returns 0, or a
  * negative errno with a one-line reason that names the file (and line) at
  * fault. */
 int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *phonemes_path,

@@ -14,6 +14,14 @@
 #define MAX_LOOKAHEAD_S 2.0
 /* How far past the next frame audio may be pushed (pipeline.h). */
 #define AHEAD_S 10.0
+/* How long after a phoneme's end the pipeline's recogniser calls it final,
+ * unless the caller says otherwise: a frame sees a phoneme only once it is
+ * final, so the delay eats into the lookahead.  Measured with
+ * bench/recognition.py at the 250 ms lookahead (docs/BENCHMARKS.md
+ * "Recognition"): coarse-class agreement 0.485 at 0.10 s, 0.475 at 0.15 s,
+ * 0.365 at 0.20 s (the recogniser's own default, chosen for labels that do
+ * not change). */
+#define RECOGNISE_DELAY_S 0.10
 /* Recognised phonemes final and not yet due: at most AHEAD_S of speech at
  * some 15 phonemes a second, with room to spare. */
 #define HELD_MAX 512
@@ -151,10 +159,12 @@ static int set_recogniser(struct vm_pipeline *p, const struct vm_pipeline_config
 	    !p->cfg.recogniser)
 		return vm_recogniser_reset(p->rec);
 	struct vm_recogniser_config rc;
-	if (c->recogniser)
+	if (c->recogniser) {
 		rc = *c->recogniser;
-	else
+	} else {
 		vm_recogniser_config_init(&rc, c->sample_rate_hz);
+		rc.delay_s = RECOGNISE_DELAY_S;
+	}
 	rc.sample_rate_hz = c->sample_rate_hz;
 	struct vm_recogniser *r;
 	int e = vm_recogniser_new(&rc, &r, why, why_len);

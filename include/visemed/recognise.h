@@ -41,13 +41,16 @@ extern "C" {
 
 struct vm_recogniser_config {
 	double sample_rate_hz; /* of the audio pushed, 8000 ... 48000 */
-	/* The acoustic model's folder and the phone language model; NULL:
-	 * Debian's pocketsphinx-en-us (/usr/share/pocketsphinx/model/en-us). */
+	/* The acoustic model's folder (or the package folder above it) and the
+	 * phone language model; NULL: Debian's pocketsphinx-en-us
+	 * (/usr/share/pocketsphinx/model/en-us/en-us, en-us-phone.lm.bin). */
 	const char *model_dir;
 	const char *phone_lm;
 	/* How long after a phoneme's end the recogniser waits before it calls
 	 * the phoneme final (the search may still move it until then).
-	 * Default 0.15 s. */
+	 * Default 0.2 s: 97-98 % of phonemes are then as a 30 s wait would
+	 * have them.  A pipeline uses 0.1 s, which its frames prefer
+	 * (pipeline.c says why). */
 	double delay_s;
 };
 

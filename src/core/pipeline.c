@@ -20,7 +20,8 @@
  * bench/recognition.py at the 250 ms lookahead (docs/BENCHMARKS.md
  * "Recognition"): coarse-class agreement 0.485 at 0.10 s, 0.475 at 0.15 s,
  * 0.365 at 0.20 s (the recogniser's own default, chosen for labels that do
- * not change). */
+ * not change: at 0.10 s about 65 % of phonemes are as a long wait would
+ * have them, but a frame gets them in time). */
 #define RECOGNISE_DELAY_S 0.10
 /* Recognised phonemes final and not yet due: at most AHEAD_S of speech at
  * some 15 phonemes a second, with room to spare. */

@@ -7,9 +7,8 @@
 #include <string.h>
 
 #include "cli.h"
-#include "visemed/align.h"
+#include "render.h"
 #include "visemed/recognise.h"
-#include "wav.h"
 
 #define BLOCK 16384
 
@@ -55,32 +54,6 @@ static void align_warning(const char *line, void *arg)
 	fprintf(stderr, "visemed align: warning: %s\n", line);
 }
 
-/* The transcript's phonemes placed in the whole file. */
-static int align_file(struct vm_wav *w, const char *path, const char *text, struct phones *ph)
-{
-	uint64_t total = vm_wav_frames(w);
-	float *x = malloc((total ? total : 1) * sizeof *x);
-	if (!x) {
-		vm_cli_error("align", "out of memory");
-		return -ENOMEM;
-	}
-	size_t got = 0, n;
-	while (got < total && (n = vm_wav_read(w, x + got, total - got)) > 0)
-		got += n;
-	char why[400];
-	struct vm_aligner_config c;
-	vm_aligner_config_init(&c, vm_wav_rate_hz(w));
-	struct vm_aligner *a = NULL;
-	int e = vm_aligner_new(&c, &a, why, sizeof why);
-	if (e == 0)
-		e = vm_align(a, x, got, text, &ph->v, &ph->n, align_warning, NULL, why, sizeof why);
-	if (e < 0)
-		vm_cli_error("align", "%s: %s", path, why);
-	vm_aligner_free(a);
-	free(x);
-	return e;
-}
-
 /* Every phoneme of the file, in time order: recognised, or aligned from a
  * transcript. */
 static int recognise_file(const char *path, const char *text, struct phones *ph,
@@ -95,7 +68,9 @@ static int recognise_file(const char *path, const char *text, struct phones *ph,
 	}
 	*duration_s = (double)vm_wav_frames(w) / vm_wav_rate_hz(w);
 	if (text) {
-		e = align_file(w, path, text, ph);
+		e = vm_align_wav(w, text, align_warning, NULL, &ph->v, &ph->n, why, sizeof why);
+		if (e < 0)
+			vm_cli_error("align", "%s: %s", path, why);
 		vm_wav_close(w);
 		return e;
 	}

@@ -14,10 +14,8 @@
 
 #include "phoneme_file.h"
 #include "render.h"
-#include "visemed/align.h"
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
-#include "wav.h"
 
 #define CHUNK 1024
 #define READ_BLOCK 16384
@@ -229,35 +227,43 @@ static void align_warning(const char *line, void *arg)
 	warn(arg, "%s", line);
 }
 
+int vm_align_wav(struct vm_wav *w, const char *text, vm_align_warn_fn warn_fn, void *arg,
+		 struct vm_recognised **out, size_t *n_out, char *why, size_t why_len)
+{
+	uint64_t total = vm_wav_frames(w);
+	float *x = malloc((total ? total : 1) * sizeof *x);
+	if (!x) {
+		snprintf(why, why_len, "out of memory (%llu samples)", (unsigned long long)total);
+		return -ENOMEM;
+	}
+	size_t got = 0, n;
+	while (got < total && (n = vm_wav_read(w, x + got, total - got)) > 0)
+		got += n;
+	struct vm_aligner_config c;
+	vm_aligner_config_init(&c, vm_wav_rate_hz(w));
+	struct vm_aligner *a = NULL;
+	int e = vm_aligner_new(&c, &a, why, why_len);
+	if (e == 0)
+		e = vm_align(a, x, got, text, out, n_out, warn_fn, arg, why, why_len);
+	vm_aligner_free(a);
+	free(x);
+	return e;
+}
+
 /* The transcript's phonemes placed in the whole file (the audio is read
  * once for it, then again for the frames). */
 static int align_text(struct render *r, const char *wav_path)
 {
-	float *x = malloc((r->total ? r->total : 1) * sizeof *x);
-	if (!x)
-		return fail(r, -ENOMEM, "out of memory (%llu samples)",
-			    (unsigned long long)r->total);
-	size_t got = 0, n;
-	while (got < r->total && (n = vm_wav_read(r->wav, x + got, r->total - got)) > 0)
-		got += n;
 	char inner[400];
-	struct vm_aligner_config c;
-	vm_aligner_config_init(&c, r->rate);
-	struct vm_aligner *a = NULL;
-	int e = vm_aligner_new(&c, &a, inner, sizeof inner);
-	if (e == 0)
-		e = vm_align(a, x, got, r->o->text, &r->aligned, &r->n_aligned, align_warning, r,
+	int e = vm_align_wav(r->wav, r->o->text, align_warning, r, &r->aligned, &r->n_aligned,
 			     inner, sizeof inner);
-	vm_aligner_free(a);
-	free(x);
 	if (e < 0)
 		return fail(r, e, "%s: %s", wav_path, inner);
 	/* the frames read the file again from its start */
 	vm_wav_close(r->wav);
 	r->wav = NULL;
-	char why[256];
-	if ((e = vm_wav_open(wav_path, &r->wav, why, sizeof why)) < 0)
-		return fail(r, e, "%s: %s", wav_path, why);
+	if ((e = vm_wav_open(wav_path, &r->wav, inner, sizeof inner)) < 0)
+		return fail(r, e, "%s: %s", wav_path, inner);
 	return 0;
 }
 

@@ -9,8 +9,10 @@
 #include <stddef.h>
 #include <stdio.h>
 
+#include "visemed/align.h"
 #include "visemed/model.h"
 #include "visemed/phoneme.h"
+#include "wav.h"
 
 enum vm_render_format { VM_RENDER_CSV, VM_RENDER_JSON };
 
@@ -42,5 +44,11 @@ void vm_render_opts_init(struct vm_render_opts *o, struct vm_model *model, const
  * fault. */
 int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *phonemes_path,
 	      FILE *out, char *why, size_t why_len);
+
+/* A transcript's phonemes placed in the rest of an open WAV (read to its
+ * end, all at once: alignment needs the whole utterance).  0 and a malloc'd
+ * array in *out, or a negative errno with the reason (without the path). */
+int vm_align_wav(struct vm_wav *w, const char *text, vm_align_warn_fn warn_fn, void *arg,
+		 struct vm_recognised **out, size_t *n_out, char *why, size_t why_len);
 
 #endif

@@ -22,6 +22,7 @@ core_sources = files(
   'encode.c',      # frames and messages as protocol JSON / CSV
   'pipeline.c',    # analyser + scheduler + encoder, as render and sessions run them
   'version.c',
+  'recognise.c',   # the recogniser's settings (its back end below)
 )
 core_deps = [m_dep, fft_dep, cjson_dep, threads_dep] # threads: the table cache's mutex
 # The phone recogniser: PocketSphinx when it is there (option recognise),

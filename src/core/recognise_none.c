@@ -9,18 +9,6 @@
 
 #include "visemed/recognise.h"
 
-void vm_recogniser_config_init(struct vm_recogniser_config *c, double sample_rate_hz)
-{
-	if (!c)
-		return;
-	/* The same defaults as the PocketSphinx back end, so that a
-	 * configuration written against either build reads the same. */
-	c->sample_rate_hz = sample_rate_hz;
-	c->model_dir = NULL;
-	c->phone_lm = NULL;
-	c->delay_s = 0.2;
-}
-
 int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser **out, char *why,
 		      size_t why_len)
 {

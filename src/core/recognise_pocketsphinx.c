@@ -251,22 +251,6 @@ static size_t rs_run(struct resampler *z, const float *x, size_t n, bool end, fl
 	return m;
 }
 
-void vm_recogniser_config_init(struct vm_recogniser_config *c, double sample_rate_hz)
-{
-	if (!c)
-		return;
-	c->sample_rate_hz = sample_rate_hz;
-	c->model_dir = NULL;
-	c->phone_lm = NULL;
-	/* 98 % of espeak-ng's phonemes are final unchanged (the same as
-	 * when the utterance has ended) after 0.21 s at 16 kHz and 0.22 s at
-	 * 8, 22.05 and 48 kHz; at 0.2 s 97.3-97.7 % (98 % within 10 ms), at
-	 * 0.15 s 90-92 % (bench/bench_recognise.c, 13 utterances, 5 voices).
-	 * 0.2 s is the most asked for, and fits a recognising pipeline's
-	 * lookahead (0.25 s) with the 20 ms block. */
-	c->delay_s = 0.2;
-}
-
 __attribute__((format(printf, 3, 4))) static void say(char *why, size_t why_len, const char *fmt,
 						      ...)
 {

@@ -619,7 +619,8 @@ def test_http_healthz_metrics_404():
         codes = ["bad_json", "unknown_type", "bad_field", "bad_time", "overlap", "too_late",
                  "too_early", "queue_full", "unknown_phoneme", "not_started", "not_producer",
                  "odd_length", "unsupported", "too_big", "too_many_sessions",
-                 "too_many_clients", "bad_path", "too_slow", "shutdown"]
+                 "too_many_clients", "bad_path", "too_slow", "shutdown", "limit",
+                 "too_many_connections"]
         rej = d.rejected(m)
         assert sorted(rej) == sorted(codes), sorted(rej)
         assert all(v == 0 for v in rej.values()), rej
@@ -1051,13 +1052,18 @@ def test_watchers_of_one_session():
         note(f"frames:false producer: ready and ended, 0 of {len(got)} frames; watchers "
              f"got all")
 
+        # the session is the producer's while it is there: a watcher's start
+        # is refused; once the producer has left, the watcher may produce
+        await w1.send(start_msg(short.rate))
+        await w1.error("not_producer")
+        await p.close()
         # a new start during an utterance ends it (restart) and begins the next
         await w1.send(start_msg(short.rate))
         await w1.next("ready")
         await w1.send(short.pcm[:short.rate])  # 0.5 s
         await w1.wait_frames(len(w1.frames()) + 10)
         await w1.send(start_msg(short.rate, "asap"))
-        for c in (p, w1, w2, w3):
+        for c in (w1, w2, w3):
             e = await c.next("ended", timeout=10)
             assert e["reason"] == "restart", (c.name, e)
             assert (await c.next("ready"))["pacing"] == "asap"
@@ -1066,7 +1072,7 @@ def test_watchers_of_one_session():
         n2 = len(w2.frames())
         await w1.send(short.pcm[:short.rate])  # 0.5 s
         await w1.close()
-        for c in (p, w2, w3):
+        for c in (w2, w3):
             e = await c.next("ended", timeout=10)
             assert e["reason"] == "producer_left", (c.name, e)
             assert abs(e["duration_s"] - 0.5) < 1e-6, e
@@ -1074,7 +1080,7 @@ def test_watchers_of_one_session():
         assert_seq(left, "after producer_left", d.loss_ok(), count=30)
         note(f"restart and producer_left: ended reasons right; {len(left)} frames of the "
              f"0.5 s the producer sent before it left")
-        for c in (p, w2, w3):
+        for c in (w2, w3):
             await c.close()
 
     with Daemon() as d:
@@ -1082,10 +1088,9 @@ def test_watchers_of_one_session():
 
 
 def test_frames_false_is_per_utterance():
-    """A connection that was a producer with "frames": false is a plain
-    consumer again when another connection starts the next utterance:
-    PROTOCOL.md: every connection is a consumer; frames: false is said in
-    (and belongs to) the producer's start."""
+    """"frames": false belongs to the producer's start (PROTOCOL.md): the
+    same producer's next utterance without it brings it frames again; a
+    watcher gets every frame of both."""
     sp = speech("hello")
 
     async def main(d):
@@ -1096,14 +1101,15 @@ def test_frames_false_is_per_utterance():
         e1 = await a.next("ended", timeout=20)
         await b.next("ended", timeout=20)
         assert not a.frames() and len(b.frames()) == e1["frames"]
-        # b produces now; a did not ask for anything: a consumer, with frames
-        await utterance(b, sp, "asap")
-        e2 = await b.next("ended", timeout=20)
-        await a.next("ended", timeout=20)
+        # a produces again without frames: false: it gets its frames
+        await utterance(a, sp, "asap")
+        e2 = await a.next("ended", timeout=20)
+        await b.next("ended", timeout=20)
         note(f"after its frames:false utterance, a got {len(a.frames())} of "
-             f"{e2['frames']} frames of b's utterance")
+             f"{e2['frames']} frames of its next one")
         assert len(a.frames()) == e2["frames"], \
-            f"a (no longer the producer) got {len(a.frames())} of {e2['frames']} frames"
+            f"a got {len(a.frames())} of {e2['frames']} frames"
+        assert len(b.frames()) == e1["frames"] + e2["frames"]
         await a.close()
         await b.close()
 
@@ -1420,12 +1426,13 @@ def test_limits_sessions_clients_paths():
             rej["bad_path"] == n_bad, rej
         assert m["visemed_sessions"] == 2 and m["visemed_clients"] == 3, \
             (m["visemed_sessions"], m["visemed_clients"])
-        # a session is freed session_idle_timeout_s after its last client left: until
-        # then it is still counted
+        # a session nobody started is freed as its last client leaves: its place
+        # is free at once (a started one waits session_idle_timeout_s)
         await b.close()
         c2 = await Client.open(d.url("s4"), "c2")
-        await c2.error("too_many_sessions", fatal=True)
-        for x in (a, a2):
+        await asyncio.sleep(0.2)
+        assert not c2.msgs and not c2.closed, c2.msgs
+        for x in (a, a2, c2):
             await x.close()
 
     with Daemon(cfg) as d:
@@ -2125,8 +2132,15 @@ def timed(t):
     return run_timed
 
 
-TESTS = [timed(t) for t in TESTS]
-# VISEMED_SERVE_TESTS=name,name: only those (for debugging)
-if os.environ.get("VISEMED_SERVE_TESTS"):
-    TESTS = [t for t in TESTS if t.__name__ in os.environ["VISEMED_SERVE_TESTS"].split(",")]
-tap.run(TESTS)
+def main(tests):
+    """Runs the tests, timed; VISEMED_SERVE_TESTS=name,name: only those (for
+    debugging).  Other test files import this one for its daemon and
+    clients and call main() with their own."""
+    tests = [timed(t) for t in tests]
+    if os.environ.get("VISEMED_SERVE_TESTS"):
+        tests = [t for t in tests if t.__name__ in os.environ["VISEMED_SERVE_TESTS"].split(",")]
+    tap.run(tests)
+
+
+if __name__ == "__main__":
+    main(TESTS)

@@ -142,7 +142,7 @@ static void test_start_and_bad_starts(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	assert_int_equal(vm_session_attach(s, &a, 1), 0);
+	assert_int_equal(vm_session_attach(s, &a, NULL, 1), 0);
 	int16_t pcm[10] = {0};
 	vm_session_audio(s, &a, pcm, sizeof pcm, true, true, 1);
 	expect_error(&a, "not_started");
@@ -196,7 +196,7 @@ static void test_start_and_bad_starts(void **state)
 	cJSON_Delete(o);
 	/* a second connection cannot take over */
 	struct fake b = {0};
-	assert_int_equal(vm_session_attach(s, &b, 2), 0);
+	assert_int_equal(vm_session_attach(s, &b, NULL, 2), 0);
 	assert_int_equal(count_type(&b, "ready"), 1); /* joined mid-utterance */
 	text(s, &b, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\"}", 2);
 	expect_error(&b, "not_producer");
@@ -215,7 +215,7 @@ static void test_recognising_start(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	assert_int_equal(vm_session_attach(s, &a, 1), 0);
+	assert_int_equal(vm_session_attach(s, &a, NULL, 1), 0);
 	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
 		    "\"phonemes\":\"recognize\"}", 1);
 	assert_int_equal(a.n, 1);
@@ -258,9 +258,9 @@ static void test_too_many_clients(void **state)
 {
 	struct vm_session *s = session(2);
 	struct fake a = {0}, b = {0}, c = {0};
-	assert_int_equal(vm_session_attach(s, &a, 1), 0);
-	assert_int_equal(vm_session_attach(s, &b, 1), 0);
-	assert_int_equal(vm_session_attach(s, &c, 1), -ENOSPC);
+	assert_int_equal(vm_session_attach(s, &a, NULL, 1), 0);
+	assert_int_equal(vm_session_attach(s, &b, NULL, 1), 0);
+	assert_int_equal(vm_session_attach(s, &c, NULL, 1), -ENOSPC);
 	expect_error(&c, "too_many_clients");
 	assert_true(c.closed);
 	assert_int_equal(vm_session_clients(s), 2);
@@ -268,12 +268,210 @@ static void test_too_many_clients(void **state)
 	assert_int_equal(vm_session_clients(s), 1);
 	assert_false(vm_session_expired(s, 10 * NS));
 	vm_session_detach(s, &a, 3);
+	/* nobody started it: nothing to keep */
+	assert_true(vm_session_expired(s, 4));
+	vm_session_free(s);
+	/* a session a token started waits idle_timeout_s for its clients (one
+	 * whose owner without a token left has nothing to keep) */
+	s = session(2);
+	struct vm_client token = {.principal = VM_PRINCIPAL_TOKEN | 1};
+	vm_session_attach(s, &a, &token, 1);
+	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\"}", 1);
+	text(s, &a, "{\"type\":\"end\"}", 2);
+	vm_session_tick(s, 3);
+	vm_session_detach(s, &a, 3);
 	assert_false(vm_session_expired(s, 3 + 4 * NS));
 	assert_true(vm_session_expired(s, 3 + 6 * NS));
 	vm_session_free(s);
 	fake_clear(&a);
 	fake_clear(&b);
 	fake_clear(&c);
+}
+
+static const char start_msg[] =
+	"{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\",\"pacing\":\"asap\","
+	"\"lookahead_ms\":0}";
+
+/* The duration of the last `ended` f received. */
+static double ended_duration(const struct fake *f)
+{
+	for (int i = f->n - 1; i >= 0; i--) {
+		cJSON *o = cJSON_Parse(f->msgs[i]);
+		const cJSON *t = cJSON_GetObjectItem(o, "type");
+		if (t && !strcmp(t->valuestring, "ended")) {
+			double d = cJSON_GetObjectItem(o, "duration_s")->valuedouble;
+			cJSON_Delete(o);
+			return d;
+		}
+		cJSON_Delete(o);
+	}
+	fail_msg("no ended");
+	return -1;
+}
+
+/* Who started a session owns it: after `ended` too, a stranger's start is
+ * refused and the owner may start again; a token's connections are one
+ * owner, who keeps the session (and the last place) across reconnects; an
+ * owner without a token frees it by leaving. */
+static void test_ownership(void **state)
+{
+	struct vm_session *s = session(3);
+	struct fake a = {0}, b = {0}, a2 = {0}, c = {0};
+	struct vm_client token = {.principal = VM_PRINCIPAL_TOKEN | 7, .address = 1};
+	struct vm_client stranger = {.principal = 42, .address = 2};
+	vm_session_attach(s, &a, &token, 1);
+	vm_session_attach(s, &b, &stranger, 1);
+	assert_false(vm_session_owner(s, NULL));
+	assert_false(vm_session_claimed(s));
+	text(s, &a, start_msg, 1);
+	text(s, &a, "{\"type\":\"end\"}", 1);
+	assert_int_equal(count_type(&a, "ended"), 1);
+	struct vm_client owner;
+	assert_true(vm_session_owner(s, &owner));
+	assert_true(owner.principal == token.principal);
+	text(s, &b, start_msg, 2); /* after ended: still a's */
+	expect_error(&b, "not_producer");
+	assert_int_equal(count_type(&a, "ready"), 1);
+	/* the last place is the owner's: a stranger cannot take it */
+	vm_session_detach(s, &a, 3);
+	assert_true(vm_session_owner(s, NULL));
+	assert_int_equal(vm_session_attach(s, &c, &stranger, 3), 0);
+	struct fake d = {0};
+	assert_int_equal(vm_session_attach(s, &d, &stranger, 3), -ENOSPC);
+	expect_error(&d, "too_many_clients");
+	/* the token reconnects: its place, and its session */
+	assert_int_equal(vm_session_attach(s, &a2, &token, 4), 0);
+	text(s, &a2, start_msg, 4);
+	assert_int_equal(count_type(&a2, "ready"), 1);
+	text(s, &a2, "{\"type\":\"end\"}", 4);
+	vm_session_free(s);
+
+	/* without a token the connection is the owner: it leaves, the session
+	 * is free */
+	s = session(3);
+	struct fake p = {0}, q = {0};
+	vm_session_attach(s, &p, NULL, 1);
+	vm_session_attach(s, &q, NULL, 1);
+	text(s, &p, start_msg, 1);
+	text(s, &p, "{\"type\":\"end\"}", 1);
+	text(s, &q, start_msg, 2);
+	expect_error(&q, "not_producer");
+	int before = q.n;
+	vm_session_detach(s, &p, 3);
+	assert_false(vm_session_owner(s, NULL));
+	text(s, &q, start_msg, 4);
+	assert_int_equal(count_type(&q, "error"), 1);
+	assert_true(q.n > before);
+	vm_session_free(s);
+	fake_clear(&a);
+	fake_clear(&a2);
+	fake_clear(&b);
+	fake_clear(&c);
+	fake_clear(&d);
+	fake_clear(&p);
+	fake_clear(&q);
+}
+
+/* A stranger opens a binary message (refused) and sends its continuation
+ * while the producer streams: none of it joins the producer's audio. */
+static void test_no_audio_injection(void **state)
+{
+	struct vm_session *s = session(3);
+	struct fake a = {0}, x = {0};
+	vm_session_attach(s, &a, NULL, 1);
+	vm_session_attach(s, &x, NULL, 1);
+	text(s, &a, start_msg, 1);
+	int16_t pcm[1600] = {0};
+	vm_session_audio(s, &x, pcm, 100, true, false, 1); /* refused */
+	expect_error(&x, "not_producer");
+	vm_session_audio(s, &a, pcm, sizeof pcm, true, false, 2);
+	vm_session_audio(s, &x, pcm, sizeof pcm, false, false, 2); /* its continuation */
+	vm_session_audio(s, &a, pcm, sizeof pcm, false, true, 2);
+	vm_session_audio(s, &x, pcm, sizeof pcm, false, true, 3);
+	vm_session_audio(s, &x, pcm, sizeof pcm, true, true, 3);
+	text(s, &a, "{\"type\":\"end\"}", 4);
+	assert_float_equal(ended_duration(&a), 2 * 1600 / 16000.0, 1e-9);
+	vm_session_free(s);
+	fake_clear(&a);
+	fake_clear(&x);
+}
+
+/* cJSON ends strings at NUL: "start\u0000x" must not read as start. */
+static void test_nul_in_message(void **state)
+{
+	struct vm_session *s = session(2);
+	struct fake a = {0};
+	vm_session_attach(s, &a, NULL, 1);
+	text(s, &a, "{\"type\":\"start\\u0000x\",\"sample_rate\":16000,\"encoding\":\"s16le\"}",
+	     1);
+	expect_error(&a, "bad_json");
+	assert_int_equal(count_type(&a, "ready"), 0);
+	/* an escaped backslash before u0000 is text, not NUL */
+	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
+		    "\"voice\":\"\\\\u0000\"}", 2);
+	expect_error(&a, "bad_field");
+	vm_session_free(s);
+	fake_clear(&a);
+}
+
+/* Error messages quote what clients sent, cut to a length: always valid
+ * UTF-8 (strict clients close on anything else). */
+static void test_errors_are_utf8(void **state)
+{
+	struct vm_session *s = session(2);
+	struct fake a = {0};
+	vm_session_attach(s, &a, NULL, 1);
+	char msg[512];
+	/* 39 x 'a' then a 3-byte character: "%.40s" would cut it */
+	snprintf(msg, sizeof msg, "{\"type\":\"%s\u20ac\u20ac\"}",
+		 "aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa");
+	text(s, &a, msg, 1);
+	text(s, &a, "{\"type\":\"\xff\xfe\"}", 1); /* not UTF-8 at all (cJSON takes it) */
+	for (int i = 0; i < a.n; i++) {
+		const unsigned char *p = (const unsigned char *)a.msgs[i];
+		while (*p) {
+			int n = *p < 0x80 ? 1 : (*p & 0xe0) == 0xc0 ? 2 : (*p & 0xf0) == 0xe0 ? 3
+				: (*p & 0xf8) == 0xf0 ? 4 : 0;
+			assert_true(n > 0);
+			for (int k = 1; k < n; k++)
+				assert_true((p[k] & 0xc0) == 0x80);
+			p += n;
+		}
+	}
+	assert_int_equal(count_type(&a, "error"), 2);
+	vm_session_free(s);
+	fake_clear(&a);
+}
+
+static int refuse_all(void *conn, const struct vm_session *s, const struct vm_session_claim *c,
+		      char *why, size_t why_len)
+{
+	(void)conn;
+	(void)s;
+	snprintf(why, why_len, "%s", c->recognise ? "no recogniser for you" : "you own enough");
+	return -EUSERS;
+}
+
+/* The server's admission refuses a start: error "limit", nothing started. */
+static void test_admit_refuses(void **state)
+{
+	struct vm_session_ops strict = ops;
+	strict.admit = refuse_all;
+	struct vm_session_config c = {
+		.model = model, .ops = &strict, .fps = 60, .lookahead_s = 0.12,
+		.max_clients = 2, .max_events = 256, .idle_timeout_s = 5,
+	};
+	struct vm_session *s = NULL;
+	assert_int_equal(vm_session_new("test", &c, &s), 0);
+	struct fake a = {0};
+	vm_session_attach(s, &a, NULL, 1);
+	text(s, &a, start_msg, 1);
+	expect_error(&a, "limit");
+	assert_false(a.closed);
+	assert_false(vm_session_claimed(s));
+	assert_int_equal(count_type(&a, "ready"), 0);
+	vm_session_free(s);
+	fake_clear(&a);
 }
 
 /* 1 s of a 130 Hz tone at 16 kHz, as s16le, and the Figure-1 phonemes. */
@@ -391,8 +589,8 @@ static void test_asap_equals_render(void **state)
 	assert_int_equal(nref, 60);
 	struct vm_session *s = session(4);
 	struct fake a = {0}, watcher = {0};
-	vm_session_attach(s, &a, 1);
-	vm_session_attach(s, &watcher, 1);
+	vm_session_attach(s, &a, NULL, 1);
+	vm_session_attach(s, &watcher, NULL, 1);
 	/* odd chunk sizes on purpose: samples split across messages is an
 	 * error, so keep whole samples but vary the size */
 	stream_hello(s, &a, "asap", 642, 1);
@@ -417,8 +615,8 @@ static void test_asap_waits_for_consumers(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0}, slow = {0};
-	vm_session_attach(s, &a, 1);
-	vm_session_attach(s, &slow, 1);
+	vm_session_attach(s, &a, NULL, 1);
+	vm_session_attach(s, &slow, NULL, 1);
 	slow.busy = true;
 	stream_hello(s, &a, "asap", 3200, 1);
 	/* nothing goes out while one consumer still holds a frame */
@@ -437,7 +635,7 @@ static void test_realtime_pacing(void **state)
 	int nref = reference(&ref);
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	vm_session_attach(s, &a, 1);
+	vm_session_attach(s, &a, NULL, 1);
 	int64_t t0 = 100 * NS;
 	stream_hello(s, &a, "realtime", 32000, t0); /* all audio at once, at t0 */
 	text(s, &a, "{\"type\":\"end\"}", t0);
@@ -475,7 +673,7 @@ static void test_realtime_audio_waits_for_the_tick(void **state)
 	int nref = reference(&ref);
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	vm_session_attach(s, &a, 1);
+	vm_session_attach(s, &a, NULL, 1);
 	int64_t t0 = 50 * NS;
 	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\"}", t0);
 	text(s, &a, hello, t0);
@@ -517,7 +715,7 @@ static void test_realtime_skips_missed_ticks(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	vm_session_attach(s, &a, 1);
+	vm_session_attach(s, &a, NULL, 1);
 	int64_t t0 = 10 * NS;
 	stream_hello(s, &a, "realtime", 32000, t0);
 	uint64_t skipped = vm_metrics.frames_skipped;
@@ -543,7 +741,7 @@ static void test_audio_fragments_and_odd_length(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	vm_session_attach(s, &a, 1);
+	vm_session_attach(s, &a, NULL, 1);
 	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
 		    "\"pacing\":\"asap\",\"lookahead_ms\":0}", 1);
 	uint8_t bytes[7] = {1, 0, 2, 0, 3, 0, 4};
@@ -569,7 +767,7 @@ static void test_phoneme_errors_keep_the_good(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	vm_session_attach(s, &a, 1);
+	vm_session_attach(s, &a, NULL, 1);
 	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
 		    "\"pacing\":\"asap\"}", 1);
 	text(s, &a, "{\"type\":\"phonemes\",\"alphabet\":\"klingon\",\"items\":[]}", 1);
@@ -623,7 +821,7 @@ static void test_late_phoneme(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	vm_session_attach(s, &a, 1);
+	vm_session_attach(s, &a, NULL, 1);
 	stream_hello(s, &a, "asap", 32000, 1);
 	fake_clear(&a);
 	text(s, &a, "{\"type\":\"phonemes\",\"items\":[{\"p\":\"a\",\"start\":0.01,\"end\":0.02}]}",
@@ -639,7 +837,7 @@ static void test_many_refused_items_counted_once(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake a = {0};
-	vm_session_attach(s, &a, 1);
+	vm_session_attach(s, &a, NULL, 1);
 	stream_hello(s, &a, "asap", 32000, 1);
 	fake_clear(&a);
 	uint64_t late = vm_metrics.rejected[VM_ERR_TOO_LATE];
@@ -668,8 +866,8 @@ static void test_producer_leaves_and_idle(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake p = {0}, w = {0};
-	vm_session_attach(s, &p, 1);
-	vm_session_attach(s, &w, 1);
+	vm_session_attach(s, &p, NULL, 1);
+	vm_session_attach(s, &w, NULL, 1);
 	int64_t t0 = NS;
 	stream_hello(s, &p, "realtime", 32000, t0);
 	for (int64_t k = 0; k < 48; k++) /* 0.2 s of ticks */
@@ -685,7 +883,7 @@ static void test_producer_leaves_and_idle(void **state)
 	fake_clear(&w);
 	/* idle: a producer that goes silent */
 	struct fake q = {0};
-	vm_session_attach(s, &q, 10 * NS);
+	vm_session_attach(s, &q, NULL, 10 * NS);
 	text(s, &q, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\"}", 10 * NS);
 	int16_t pcm[1600] = {0};
 	vm_session_audio(s, &q, pcm, sizeof pcm, true, true, 10 * NS);
@@ -705,7 +903,7 @@ static void test_capture_session(void **state)
 {
 	struct vm_session *s = session(4);
 	struct fake c = {0};
-	vm_session_attach(s, &c, 1);
+	vm_session_attach(s, &c, NULL, 1);
 	char why[200];
 	assert_int_equal(vm_session_start_local(s, 16000, false, NS, why, sizeof why), 0);
 	assert_int_equal(count_type(&c, "ready"), 1);
@@ -739,6 +937,11 @@ int main(void)
 		cmocka_unit_test(test_start_and_bad_starts),
 		cmocka_unit_test(test_recognising_start),
 		cmocka_unit_test(test_too_many_clients),
+		cmocka_unit_test(test_ownership),
+		cmocka_unit_test(test_no_audio_injection),
+		cmocka_unit_test(test_nul_in_message),
+		cmocka_unit_test(test_errors_are_utf8),
+		cmocka_unit_test(test_admit_refuses),
 		cmocka_unit_test(test_asap_equals_render),
 		cmocka_unit_test(test_asap_waits_for_consumers),
 		cmocka_unit_test(test_realtime_pacing),

@@ -131,25 +131,52 @@ int vm_encode_frame_csv(char *buf, size_t cap, const struct vm_frame_out *f, int
 	return finish(&o, buf);
 }
 
+/* The length of the valid UTF-8 sequence at p (1-4), or 0: a stray or
+ * truncated byte, an overlong form, a surrogate or a code point past
+ * U+10FFFF. */
+static int utf8_len(const unsigned char *p)
+{
+	if (p[0] < 0x80)
+		return 1;
+	int n = p[0] >= 0xf0 ? 4 : p[0] >= 0xe0 ? 3 : p[0] >= 0xc2 ? 2 : 0;
+	if (!n || p[0] > 0xf4)
+		return 0;
+	for (int i = 1; i < n; i++)
+		if ((p[i] & 0xc0) != 0x80)
+			return 0; /* also stops at the terminating NUL */
+	if ((p[0] == 0xe0 && p[1] < 0xa0) || (p[0] == 0xed && p[1] >= 0xa0) ||
+	    (p[0] == 0xf0 && p[1] < 0x90) || (p[0] == 0xf4 && p[1] >= 0x90))
+		return 0;
+	return n;
+}
+
 /* A JSON string's contents: quotes, backslashes and control characters
- * escaped; cut (at a whole escape) where the buffer ends, or once `limit`
- * bytes are written. */
+ * escaped, what is not UTF-8 replaced by U+FFFD (a strict client closes on
+ * invalid UTF-8, and messages quote what clients sent); cut before a
+ * character or an escape that would pass the buffer's end or `limit`
+ * bytes. */
 static void put_escaped_max(struct out *o, const char *s, size_t limit)
 {
 	const char *start = o->p;
-	for (const unsigned char *p = (const unsigned char *)s;
-	     *p && !o->overflow && (size_t)(o->p - start) < limit; p++) {
+	for (const unsigned char *p = (const unsigned char *)s; *p && !o->overflow;) {
 		char e[8];
-		int n = 0;
+		int n = 0, take = utf8_len(p);
 		if (*p == '"' || *p == '\\') {
 			e[n++] = '\\';
 			e[n++] = (char)*p;
 		} else if (*p < 0x20) {
 			n = snprintf(e, sizeof e, "\\u%04x", *p);
+		} else if (take == 0) {
+			n = snprintf(e, sizeof e, "\\ufffd");
+			take = 1;
 		} else {
-			e[n++] = (char)*p;
+			memcpy(e, p, (size_t)take);
+			n = take;
 		}
+		if ((size_t)(o->p - start) + (size_t)n > limit)
+			break;
 		put_str(o, e, (size_t)n);
+		p += take;
 	}
 }
 

@@ -46,10 +46,12 @@
 #define STALL_CHECK_MIN_NS (NS / 10)
 #define STALL_CHECK_PARTS 8
 #define SENDQ_BATCH 64       /* frames per io_uring submission */
+#define RX_KEEP 16384        /* a connection keeps a text buffer this large */
 
 struct conn {
 	struct lws *wsi;
 	struct vm_session *session;
+	struct vm_client who; /* principal and address (ownership, limits) */
 	struct conn *prev, *next;
 	bool is_http;
 	/* outgoing */
@@ -70,7 +72,7 @@ struct conn {
 	uint64_t acked;           /* bytes its peer had acknowledged then */
 	bool closing;
 	/* incoming */
-	char *rx;
+	char *rx; /* a text message's fragments; freed after a large one */
 	size_t rx_len, rx_cap;
 	bool rx_too_big, rx_binary_started;
 	/* HTTP */
@@ -106,6 +108,7 @@ struct server {
 	bool capture_cannot_recognise; /* tried, and this build or host cannot */
 	bool capture_was_up;
 	float *capture_buf;
+	uint64_t next_principal; /* of connections without a token */
 };
 
 static struct server srv;
@@ -264,11 +267,15 @@ static void conn_pause(void *p, bool paused)
 		lws_rx_flow_control(c->wsi, paused ? 0 : 1);
 }
 
+static int admit_start(void *conn, const struct vm_session *self,
+		       const struct vm_session_claim *claim, char *why, size_t why_len);
+
 static const struct vm_session_ops session_ops = {
 	.send = conn_send,
 	.close = conn_close,
 	.frame_pending = conn_frame_pending,
 	.pause = conn_pause,
+	.admit = admit_start,
 };
 
 /* Writes one queued message; returns -1 to close the connection. */
@@ -344,11 +351,61 @@ static struct vm_session *find_session(const char *id)
 	return NULL;
 }
 
-static struct vm_session *open_session(const char *id)
+static void free_session_at(size_t i)
+{
+	vm_session_free(srv.sessions[i]);
+	srv.sessions[i] = srv.sessions[--srv.n_sessions];
+	vm_metrics.sessions = srv.n_sessions;
+}
+
+static void free_session(struct vm_session *s)
+{
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		if (srv.sessions[i] == s) {
+			free_session_at(i);
+			return;
+		}
+}
+
+/* At max_sessions, the oldest session nobody has started for
+ * session_start_timeout_s gives its place up: its connections are closed,
+ * so that connections that never start hold no place for long. */
+static bool evict_unstarted(int64_t now)
+{
+	int64_t limit = now - (int64_t)(srv.cfg.session_start_timeout_s * NS);
+	struct vm_session *oldest = NULL;
+	for (size_t i = 0; i < srv.n_sessions; i++) {
+		struct vm_session *s = srv.sessions[i];
+		if (!vm_session_claimed(s) && vm_session_created_ns(s) <= limit &&
+		    (!oldest || vm_session_created_ns(s) < vm_session_created_ns(oldest)))
+			oldest = s;
+	}
+	if (!oldest)
+		return false;
+	char msg[160];
+	snprintf(msg, sizeof msg, "session %s was not started within %g s and its place was "
+				  "needed", vm_session_id(oldest), srv.cfg.session_start_timeout_s);
+	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (c->session != oldest)
+			continue;
+		vm_session_detach(oldest, c, now);
+		c->session = NULL;
+		vm_metrics.clients--;
+		send_fatal(c, VM_ERR_TOO_MANY_SESSIONS, msg);
+	}
+	free_session(oldest);
+	return true;
+}
+
+static struct vm_session *open_session(const char *id, int64_t now)
 {
 	struct vm_session *s = find_session(id);
-	if (s || srv.n_sessions >= srv.cfg.max_sessions)
+	if (s)
 		return s;
+	if (srv.n_sessions >= srv.cfg.max_sessions && !evict_unstarted(now))
+		return NULL;
+	if (srv.n_sessions >= srv.sessions_cap) /* above a limit lowered by a reload */
+		return NULL;
 	struct vm_session_config sc = session_config();
 	if (vm_session_new(id, &sc, &s) < 0)
 		return NULL;
@@ -360,14 +417,93 @@ static struct vm_session *open_session(const char *id)
 static void drop_expired_sessions(int64_t now)
 {
 	for (size_t i = 0; i < srv.n_sessions;) {
-		if (vm_session_expired(srv.sessions[i], now)) {
-			vm_session_free(srv.sessions[i]);
-			srv.sessions[i] = srv.sessions[--srv.n_sessions];
-		} else {
+		if (vm_session_expired(srv.sessions[i], now))
+			free_session_at(i);
+		else
 			i++;
-		}
 	}
-	vm_metrics.sessions = srv.n_sessions;
+}
+
+/* ---- limits per client ---- */
+
+static bool is_token(const struct vm_client *w)
+{
+	return w->principal & VM_PRINCIPAL_TOKEN;
+}
+
+/* The connections of conn's address, and of its token, but conn. */
+static void count_connections(const struct conn *me, size_t *by_address, size_t *by_token)
+{
+	*by_address = *by_token = 0;
+	for (const struct conn *c = srv.conns; c; c = c->next) {
+		if (c == me || c->is_http)
+			continue;
+		*by_address += me->who.address && c->who.address == me->who.address;
+		*by_token += is_token(&me->who) && c->who.principal == me->who.principal;
+	}
+}
+
+/* The session's start, for the limits across sessions. */
+static int admit_start(void *conn, const struct vm_session *self,
+		       const struct vm_session_claim *claim, char *why, size_t why_len)
+{
+	(void)conn;
+	size_t by_address = 0, by_token = 0, recognising = 0;
+	for (size_t i = 0; i < srv.n_sessions; i++) {
+		const struct vm_session *s = srv.sessions[i];
+		struct vm_client owner;
+		if (s == self)
+			continue;
+		recognising += vm_session_recognising(s);
+		if (!vm_session_owner(s, &owner))
+			continue;
+		by_address += claim->who->address && owner.address == claim->who->address;
+		by_token += is_token(claim->who) && owner.principal == claim->who->principal;
+	}
+	if (claim->owns && by_address >= srv.cfg.max_sessions_per_address) {
+		snprintf(why, why_len, "this address already owns %zu sessions "
+				       "(limits.max_sessions_per_address)", by_address);
+		return -EUSERS;
+	}
+	if (claim->owns && is_token(claim->who) && by_token >= srv.cfg.max_sessions_per_token) {
+		snprintf(why, why_len, "this token already owns %zu sessions "
+				       "(limits.max_sessions_per_token)", by_token);
+		return -EUSERS;
+	}
+	if (claim->recognise && recognising >= srv.cfg.max_recognising_sessions) {
+		snprintf(why, why_len, "the daemon already recognises %zu sessions "
+				       "(limits.max_recognising_sessions)", recognising);
+		return -EBUSY;
+	}
+	return 0;
+}
+
+/* 0, or a fatal error sent when conn is one too many of its address or
+ * token. */
+static int check_connection_limits(struct conn *c)
+{
+	size_t by_address, by_token;
+	count_connections(c, &by_address, &by_token);
+	char msg[160];
+	if (by_address >= srv.cfg.max_connections_per_address)
+		snprintf(msg, sizeof msg, "this address already has %zu connections "
+					  "(limits.max_connections_per_address)", by_address);
+	else if (is_token(&c->who) && by_token >= srv.cfg.max_connections_per_token)
+		snprintf(msg, sizeof msg, "this token already has %zu connections "
+					  "(limits.max_connections_per_token)", by_token);
+	else
+		return 0;
+	send_fatal(c, VM_ERR_TOO_MANY_CONNECTIONS, msg);
+	return -EUSERS;
+}
+
+/* FNV-1a: the address as a number (0 for none). */
+static uint64_t hash_address(const char *a)
+{
+	uint64_t h = 14695981039346656037ULL;
+	for (; *a; a++)
+		h = (h ^ (unsigned char)*a) * 1099511628211ULL;
+	return h ? h : 1;
 }
 
 /* ---- connections ---- */
@@ -393,7 +529,10 @@ static int conn_init(struct conn *c, struct lws *wsi)
 static void conn_destroy(struct conn *c)
 {
 	if (c->session) {
-		vm_session_detach(c->session, c, now_ns());
+		int64_t now = now_ns();
+		vm_session_detach(c->session, c, now);
+		if (vm_session_expired(c->session, now)) /* nobody started it */
+			free_session(c->session);
 		c->session = NULL;
 		vm_metrics.clients--;
 	}
@@ -424,23 +563,30 @@ static void on_established(struct conn *c, struct lws *wsi)
 		return;
 	}
 	lws_hdr_copy(wsi, path, sizeof path, WSI_TOKEN_GET_URI);
+	char addr[64] = "";
+	lws_get_peer_simple(wsi, addr, sizeof addr);
+	c->who.principal = ++srv.next_principal;
+	c->who.address = addr[0] ? hash_address(addr) : 0;
 	if (srv.stopping) {
 		send_fatal(c, VM_ERR_SHUTDOWN, "the daemon is stopping");
 		return;
 	}
+	if (check_connection_limits(c) < 0)
+		return;
 	if (!vm_protocol_session_id(path, id, sizeof id)) {
 		send_fatal(c, VM_ERR_BAD_PATH,
 			   "connect to /v1/sessions/{id}, id of 1-64 characters A-Za-z0-9_.-");
 		return;
 	}
-	struct vm_session *s = open_session(id);
+	int64_t now = now_ns();
+	struct vm_session *s = open_session(id, now);
 	if (!s) {
 		char msg[128];
 		snprintf(msg, sizeof msg, "the daemon already serves %zu sessions", srv.n_sessions);
 		send_fatal(c, VM_ERR_TOO_MANY_SESSIONS, msg);
 		return;
 	}
-	if (vm_session_attach(s, c, now_ns()) == 0) {
+	if (vm_session_attach(s, c, &c->who, now) == 0) {
 		c->session = s;
 		vm_metrics.clients++;
 	}
@@ -488,6 +634,11 @@ static void on_receive(struct conn *c, const void *in, size_t len)
 	}
 	if (last && !c->rx_too_big)
 		vm_session_text(c->session, c, c->rx, c->rx_len, now);
+	if (last && c->rx_cap > RX_KEEP) { /* a large message's buffer goes back */
+		free(c->rx);
+		c->rx = NULL;
+		c->rx_cap = c->rx_len = 0;
+	}
 }
 
 /* ---- HTTP ---- */
@@ -928,7 +1079,7 @@ static int start_capture(void)
 	if (!cfg->capture.enabled)
 		return 0;
 	char why[256];
-	srv.capture_session = open_session(cfg->capture.session);
+	srv.capture_session = open_session(cfg->capture.session, now_ns());
 	srv.capture_buf = malloc(CAPTURE_CHUNK * sizeof(float));
 	if (!srv.capture_session || !srv.capture_buf) {
 		fprintf(stderr, "visemed serve: capture: out of memory\n");

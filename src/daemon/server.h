@@ -20,6 +20,15 @@ struct vm_server_config {
 	double session_idle_timeout_s;  /* 30 */
 	double client_max_lag_s;        /* 2 */
 	int log_lines_per_s;            /* per session, 5 */
+	/* Per client: "address" counts the connections of one remote address
+	 * and the sessions they own, "token" those of one token (auth). */
+	size_t max_connections_per_address; /* 256 */
+	size_t max_sessions_per_address;    /* 128 */
+	size_t max_connections_per_token;   /* 256 */
+	size_t max_sessions_per_token;      /* 128 */
+	size_t max_recognising_sessions;    /* 32 (about 0.05 of a core each) */
+	double session_start_timeout_s;     /* 5: a session nobody started in this long
+					     * gives its place to a new one */
 	struct {
 		bool enabled;
 		char device[256]; /* empty: the default input */

@@ -22,6 +22,12 @@ void vm_server_config_init(struct vm_server_config *c)
 	c->session_idle_timeout_s = 30;
 	c->client_max_lag_s = 2;
 	c->log_lines_per_s = 5;
+	c->max_connections_per_address = 256;
+	c->max_sessions_per_address = 128;
+	c->max_connections_per_token = 256;
+	c->max_sessions_per_token = 128;
+	c->max_recognising_sessions = 32;
+	c->session_start_timeout_s = 5;
 	snprintf(c->capture.session, sizeof c->capture.session, "mic");
 	c->capture.sample_rate = 16000;
 	c->capture.retry_s = 2;
@@ -83,6 +89,23 @@ int vm_server_config_load(const char *path, struct vm_server_config *sc, char *w
 					    86400, sc->session_idle_timeout_s);
 	sc->client_max_lag_s = vm_jsonc_number(&c, lim, "client_max_lag_s", "limits", 0.05, 3600,
 				      sc->client_max_lag_s);
+	sc->max_connections_per_address = (size_t)vm_jsonc_number(
+		&c, lim, "max_connections_per_address", "limits", 1, 1e6,
+		(double)sc->max_connections_per_address);
+	sc->max_sessions_per_address = (size_t)vm_jsonc_number(
+		&c, lim, "max_sessions_per_address", "limits", 1, 1e6,
+		(double)sc->max_sessions_per_address);
+	sc->max_connections_per_token = (size_t)vm_jsonc_number(
+		&c, lim, "max_connections_per_token", "limits", 1, 1e6,
+		(double)sc->max_connections_per_token);
+	sc->max_sessions_per_token = (size_t)vm_jsonc_number(
+		&c, lim, "max_sessions_per_token", "limits", 1, 1e6,
+		(double)sc->max_sessions_per_token);
+	sc->max_recognising_sessions = (size_t)vm_jsonc_number(
+		&c, lim, "max_recognising_sessions", "limits", 0, 1e6,
+		(double)sc->max_recognising_sessions);
+	sc->session_start_timeout_s = vm_jsonc_number(&c, lim, "session_start_timeout_s", "limits",
+						      0.1, 3600, sc->session_start_timeout_s);
 	const cJSON *lg = cJSON_GetObjectItemCaseSensitive(root, "log");
 	sc->log_lines_per_s = (int)vm_jsonc_number(&c, lg, "lines_per_session_per_s", "log", 0, 1000,
 					  sc->log_lines_per_s);

@@ -26,6 +26,8 @@ enum vm_error_code {
 	VM_ERR_BAD_PATH,
 	VM_ERR_TOO_SLOW,
 	VM_ERR_SHUTDOWN,
+	VM_ERR_LIMIT,                /* a start past a limit of the client or daemon */
+	VM_ERR_TOO_MANY_CONNECTIONS, /* of one client address or token */
 	VM_ERR_COUNT
 };
 

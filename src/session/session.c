@@ -40,7 +40,9 @@ enum encoding { S16LE, F32LE };
 
 struct consumer {
 	void *conn;
+	struct vm_client who;
 	bool frames;
+	bool audio_open; /* its binary message being received was accepted */
 };
 
 struct vm_session {
@@ -49,7 +51,9 @@ struct vm_session {
 	struct consumer *cons;
 	size_t n_cons;
 	void *producer;
+	struct vm_client owner; /* principal 0: nobody owns the session */
 	bool local;             /* fed by the capture device, not a connection */
+	int64_t created_ns;
 	int64_t empty_since_ns; /* when the last connection left; 0 = attached */
 
 	/* the utterance */
@@ -67,9 +71,8 @@ struct vm_session {
 	int64_t last_input_ns;
 	const char *end_reason; /* why the audio ended: for `ended` */
 
-	uint8_t carry[4];
+	uint8_t carry[4]; /* the producer's sample split across fragments */
 	size_t carry_len;
-	bool audio_refused; /* the current binary message was refused */
 	union {
 		int16_t s16[CONV_SAMPLES];
 		float f32[CONV_SAMPLES];
@@ -334,21 +337,68 @@ void vm_session_writable(struct vm_session *s, void *conn)
 		pump(s);
 }
 
+bool vm_session_claimed(const struct vm_session *s)
+{
+	return s->local || s->owner.principal || s->state != IDLE;
+}
+
 bool vm_session_expired(const struct vm_session *s, int64_t now)
 {
-	return !s->local && s->n_cons == 0 && s->empty_since_ns &&
+	if (s->local || s->n_cons || !s->empty_since_ns)
+		return false;
+	return !vm_session_claimed(s) ||
 	       now - s->empty_since_ns >= (int64_t)(s->cfg.idle_timeout_s * NS);
 }
 
-int vm_session_attach(struct vm_session *s, void *conn, int64_t now)
+bool vm_session_owner(const struct vm_session *s, struct vm_client *out)
+{
+	if (out)
+		*out = s->owner;
+	return s->owner.principal != 0;
+}
+
+bool vm_session_recognising(const struct vm_session *s)
+{
+	return s->state != IDLE && s->recognise;
+}
+
+int64_t vm_session_created_ns(const struct vm_session *s)
+{
+	return s->created_ns;
+}
+
+static struct consumer *consumer(struct vm_session *s, void *conn)
+{
+	for (size_t i = 0; i < s->n_cons; i++)
+		if (s->cons[i].conn == conn)
+			return &s->cons[i];
+	return NULL;
+}
+
+/* The identity of a connection; NULL for one that is not attached. */
+static const struct vm_client *client_of(struct vm_session *s, void *conn)
+{
+	struct consumer *c = consumer(s, conn);
+	return c ? &c->who : NULL;
+}
+
+int vm_session_attach(struct vm_session *s, void *conn, const struct vm_client *who,
+		      int64_t now)
 {
 	s->now_ns = now;
-	if (s->n_cons >= s->cfg.max_clients) {
-		errorf(s, conn, VM_ERR_TOO_MANY_CLIENTS, "session %s already has %zu clients", s->id,
-		       s->n_cons);
+	if (!s->created_ns)
+		s->created_ns = now ? now : 1;
+	struct vm_client w = who ? *who : (struct vm_client){.principal = (uintptr_t)conn};
+	/* the last place waits for the owner, who may come back */
+	bool owner = s->owner.principal && w.principal == s->owner.principal;
+	size_t room = s->cfg.max_clients - (s->owner.principal && !owner && s->cfg.max_clients > 1);
+	if (s->n_cons >= room) {
+		errorf(s, conn, VM_ERR_TOO_MANY_CLIENTS, "session %s already has %zu clients%s",
+		       s->id, s->n_cons, room < s->cfg.max_clients ? " (the last place is its "
+								     "owner's)" : "");
 		return -ENOSPC;
 	}
-	s->cons[s->n_cons++] = (struct consumer){.conn = conn, .frames = true};
+	s->cons[s->n_cons++] = (struct consumer){.conn = conn, .who = w, .frames = true};
 	s->empty_since_ns = 0;
 	if (s->state != IDLE)
 		send_ready(s, conn);
@@ -358,11 +408,16 @@ int vm_session_attach(struct vm_session *s, void *conn, int64_t now)
 void vm_session_detach(struct vm_session *s, void *conn, int64_t now)
 {
 	s->now_ns = now;
-	for (size_t i = 0; i < s->n_cons; i++) {
-		if (s->cons[i].conn != conn)
-			continue;
-		s->cons[i] = s->cons[--s->n_cons];
-		break;
+	struct consumer *c = consumer(s, conn);
+	if (c)
+		*c = s->cons[--s->n_cons];
+	/* An owner without a token cannot come back: the session is free. */
+	if (s->owner.principal && !(s->owner.principal & VM_PRINCIPAL_TOKEN)) {
+		bool left = true;
+		for (size_t i = 0; i < s->n_cons; i++)
+			left = left && s->cons[i].who.principal != s->owner.principal;
+		if (left)
+			s->owner = (struct vm_client){0};
 	}
 	if (s->paused == conn)
 		s->paused = NULL; /* it is gone: nothing to resume */
@@ -450,6 +505,16 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		       s->id);
 		return;
 	}
+	const struct vm_client *who = client_of(s, conn);
+	if (!who) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "start: not a client of session %s", s->id);
+		return;
+	}
+	if (s->owner.principal && s->owner.principal != who->principal) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "start: session %s belongs to another client",
+		       s->id);
+		return;
+	}
 	if (s->state != IDLE && s->producer && s->producer != conn) {
 		errorf(s, conn, VM_ERR_NOT_PRODUCER,
 		       "start: session %s already has a producer", s->id);
@@ -522,6 +587,16 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		return;
 	}
 
+	bool recognise = phonemes && !strcmp(phonemes, "recognize");
+	struct vm_session_claim claim = {
+		.who = who, .owns = !s->owner.principal, .recognise = recognise};
+	char why[300];
+	if (s->cfg.ops->admit && (claim.owns || (recognise && !vm_session_recognising(s))) &&
+	    s->cfg.ops->admit(conn, s, &claim, why, sizeof why) < 0) {
+		errorf(s, conn, VM_ERR_LIMIT, "start: %s", why);
+		return;
+	}
+
 	if (s->state != IDLE) /* the producer starts over */
 		finish_utterance(s, "restart");
 	const cJSON *jf = cJSON_GetObjectItemCaseSensitive(o, "frames");
@@ -531,16 +606,16 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		.emotion = emo,
 		.profile = profile,
 		.asap = pacing && !strcmp(pacing, "asap"),
-		.recognise = phonemes && !strcmp(phonemes, "recognize"),
+		.recognise = recognise,
 	};
 	u.lookahead_s = lookahead_ms >= 0 ? lookahead_ms / 1e3
 			: u.recognise ? VM_PIPELINE_RECOGNISE_LOOKAHEAD_S
 				      : s->cfg.lookahead_s;
-	char why[300];
 	if (begin_utterance(s, conn, &u, now, why, sizeof why) < 0) {
 		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: %s", why);
 		return;
 	}
+	s->owner = *who;
 	/* every connection receives frames, but a producer that declines */
 	for (size_t i = 0; i < s->n_cons; i++)
 		s->cons[i].frames = s->cons[i].conn != conn || !(jf && cJSON_IsFalse(jf));
@@ -667,6 +742,7 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_
 		return;
 	}
 	int i = 0, errors = 0;
+	bool full = false;
 	enum vm_error_code rest_code = VM_ERR_BAD_FIELD;
 	cJSON_ArrayForEach(it, items)
 	{
@@ -675,7 +751,13 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_
 		const cJSON *en = cJSON_GetObjectItemCaseSensitive(it, "end");
 		enum vm_error_code code = VM_ERR_COUNT;
 		char why[160] = "";
-		if (!cJSON_IsObject(it) || !cJSON_IsString(p)) {
+		if (full) {
+			/* nothing more fits in this message: refused unread
+			 * (a message of 25k items must not cost other
+			 * sessions their frames) */
+			code = VM_ERR_QUEUE_FULL;
+			snprintf(why, sizeof why, "%s", vm_scheduler_error_text(-ENOSPC));
+		} else if (!cJSON_IsObject(it) || !cJSON_IsString(p)) {
 			code = VM_ERR_BAD_FIELD;
 			snprintf(why, sizeof why, "p must be a string");
 		} else if (!cJSON_IsNumber(st) || !cJSON_IsNumber(en)) {
@@ -688,6 +770,7 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_
 						    en->valuedouble, NULL);
 			if (e < 0) {
 				code = event_error_code(e);
+				full = e == -ENOSPC;
 				snprintf(why, sizeof why, "%s", vm_scheduler_error_text(e));
 			} else if (ph == VM_PHONE_UNKNOWN) {
 				code = VM_ERR_UNKNOWN_PHONEME;
@@ -746,9 +829,29 @@ static void on_emotion(struct vm_session *s, void *conn, const cJSON *o, int64_t
 		errorf(s, conn, VM_ERR_QUEUE_FULL, "emotion: too many emotion changes pending");
 }
 
+/* True when a JSON text holds a NUL (raw, or \u0000 in a string): cJSON's
+ * strings end there, so "start\u0000x" would read as "start". */
+static bool has_nul(const char *msg, size_t len)
+{
+	if (memchr(msg, '\0', len))
+		return true;
+	for (size_t i = 0; i + 6 <= len; i++) {
+		if (msg[i] != '\\')
+			continue;
+		if (msg[i + 1] == 'u' && !memcmp(msg + i + 2, "0000", 4))
+			return true;
+		i++; /* an escape: the next character is not one */
+	}
+	return false;
+}
+
 void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t len, int64_t now)
 {
 	s->now_ns = now;
+	if (has_nul(msg, len)) {
+		errorf(s, conn, VM_ERR_BAD_JSON, "a message may not contain NUL (\\u0000)");
+		return;
+	}
 	const char *end = NULL;
 	cJSON *o = cJSON_ParseWithLengthOpts(msg, len, &end, false);
 	/* nothing but blanks may follow the object */
@@ -877,11 +980,20 @@ void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t
 		      bool last, int64_t now)
 {
 	s->now_ns = now;
+	/* Whether a message is taken is decided at its first fragment and kept
+	 * per connection: another connection's fragments never join it. */
+	struct consumer *c = consumer(s, conn);
+	if (!c)
+		return;
 	if (first) {
-		s->audio_refused = !is_producer(s, conn, "audio");
-		s->carry_len = 0;
+		c->audio_open = is_producer(s, conn, "audio");
+		if (c->audio_open)
+			s->carry_len = 0;
 	}
-	if (s->audio_refused)
+	bool take = c->audio_open && s->producer == conn && s->state == RUNNING;
+	if (last)
+		c->audio_open = false;
+	if (!take)
 		return;
 	s->last_input_ns = now;
 	if (!s->have_t0 && len > 0) {

@@ -25,6 +25,26 @@ enum vm_send_kind {
 			    * nothing queued, else as VM_SEND_FRAME */
 };
 
+/* Who a connection is, for ownership and limits.  `principal` is the
+ * identity that owns what it starts: a connection of its own (no token), or
+ * every connection of one token (VM_PRINCIPAL_TOKEN set), which keeps what
+ * it owns across reconnects.  `address` groups the connections of one
+ * client address (an opaque hash); 0: none. */
+#define VM_PRINCIPAL_TOKEN (UINT64_C(1) << 63)
+struct vm_client {
+	uint64_t principal;
+	uint64_t address;
+};
+
+/* What a `start` would add, for the server to admit or refuse. */
+struct vm_session_claim {
+	const struct vm_client *who;
+	bool owns;      /* the session gets a new owner: who */
+	bool recognise; /* the utterance runs a recogniser */
+};
+
+struct vm_session;
+
 struct vm_session_ops {
 	/* Sends or queues a message for conn. */
 	void (*send)(void *conn, const char *msg, size_t len, enum vm_send_kind kind);
@@ -35,6 +55,12 @@ struct vm_session_ops {
 	/* Optional: stop (true) or resume (false) reading from conn, while
 	 * the audio it sent waits to be analysed (TCP then slows it down). */
 	void (*pause)(void *conn, bool paused);
+	/* Optional: admits a start (returns 0) or refuses it (a negative errno
+	 * and the reason in why: the session answers too_many_sessions), e.g.
+	 * for limits across sessions.  Called with the session's own claim
+	 * not counted. */
+	int (*admit)(void *conn, const struct vm_session *s, const struct vm_session_claim *c,
+		     char *why, size_t why_len);
 };
 
 struct vm_session_config {
@@ -60,12 +86,27 @@ const char *vm_session_id(const struct vm_session *s);
  * what it was at creation. */
 void vm_session_set_config(struct vm_session *s, const struct vm_session_config *c);
 
-/* Adds a consumer.  Returns 0, or -ENOSPC (the error has been sent and the
- * connection closed) when the session is full. */
-int vm_session_attach(struct vm_session *s, void *conn, int64_t now_ns);
-/* Removes a connection; a producer leaving ends its utterance. */
+/* Adds a consumer, `who` (NULL: a principal of its own, no address; copied).
+ * Returns 0, or -ENOSPC (the error has been sent and the connection closed)
+ * when the session is full.  The last place is kept for the owner: others
+ * may take max_clients - 1. */
+int vm_session_attach(struct vm_session *s, void *conn, const struct vm_client *who,
+		      int64_t now_ns);
+/* Removes a connection; a producer leaving ends its utterance.  When the
+ * last connection of an owner without a token leaves, the session has no
+ * owner any more. */
 void vm_session_detach(struct vm_session *s, void *conn, int64_t now_ns);
 size_t vm_session_clients(const struct vm_session *s);
+/* The owner (who started it and keeps it until the session is freed or,
+ * without a token, until its connection leaves): false when it has none. */
+bool vm_session_owner(const struct vm_session *s, struct vm_client *out);
+/* True from a start (or the capture device) on while it has an owner or an
+ * utterance: a session nobody started holds no place of max_sessions. */
+bool vm_session_claimed(const struct vm_session *s);
+/* True while an utterance runs a recogniser. */
+bool vm_session_recognising(const struct vm_session *s);
+/* When the session was made (monotonic ns, as given to its first attach). */
+int64_t vm_session_created_ns(const struct vm_session *s);
 
 /* A complete text message from conn. */
 void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t len,
@@ -94,8 +135,9 @@ size_t vm_session_analyse(struct vm_session *s);
 /* A consumer took its frame: asap pacing may produce the next. */
 void vm_session_writable(struct vm_session *s, void *conn);
 
-/* True when nobody has been attached for idle_timeout_s: the server frees
- * the session. */
+/* True when nobody has been attached for idle_timeout_s, or at once when
+ * nobody is attached to a session without owner or utterance: the server
+ * frees the session. */
 bool vm_session_expired(const struct vm_session *s, int64_t now_ns);
 
 /* A session fed by the capture device rather than a connection: starts an

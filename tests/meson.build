@@ -64,6 +64,9 @@ test('session',
 if lws_dep.found()
   test('serve', python, args: [files('test_serve.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+  # The attacks of the adversarial run, one regression test each.
+  test('attacks', python, args: [files('test_attacks.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
 endif
 
 if lws_dep.found() and portaudio_dep.found() and espeak_dep.found()

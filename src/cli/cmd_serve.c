@@ -110,7 +110,9 @@ int vm_cmd_serve(int argc, char **argv)
 		return 1;
 	}
 	apply(&cfg, &o);
-	return vm_server_run(&cfg, config, apply, &o);
+	int rc = vm_server_run(&cfg, config, apply, &o);
+	vm_server_config_destroy(&cfg);
+	return rc;
 }
 
 int vm_cmd_devices(int argc, char **argv)

@@ -9,15 +9,17 @@
 #   sockstat.h sockstat_linux.c or sockstat_none.c
 #   capture.h  capture.c (PortAudio) or capture_none.c
 #   notify.c   sd_notify with libsystemd, else nothing
+#   auth.c     tokens, roles and Origins; tls.c checks certificates with
+#              OpenSSL, which libwebsockets' TLS is built on (LWS_WITH_TLS)
 # -Dportable=true keeps to POSIX and libwebsockets (no timerfd, signalfd,
 # io_uring, SIOCOUTQNSD, prctl), as macOS and the BSDs have.
 daemon_inc = include_directories('.')
 if lws_dep.found()
   linux = host_machine.system() == 'linux' and not get_option('portable')
-  daemon_sources = files('server.c', 'server_config.c', 'watch.c', 'loop.c', 'loop_poll.c',
-    'notify.c')
+  daemon_sources = files('server.c', 'server_config.c', 'auth.c', 'tls.c', 'watch.c', 'loop.c',
+    'loop_poll.c', 'notify.c')
   daemon_args = ['-DVM_HAVE_DAEMON=1']
-  daemon_deps = [session_dep, lws_dep]
+  daemon_deps = [session_dep, lws_dep, dependency('openssl'), cjson_dep]
   if linux
     daemon_sources += files('clock_timerfd.c', 'signals_fd.c', 'sockstat_linux.c')
     daemon_args += '-DVM_LINUX_INTERFACES=1'

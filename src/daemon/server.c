@@ -23,6 +23,7 @@
 
 #include <libwebsockets.h>
 
+#include "auth.h"
 #include "clock.h"
 #include "loop.h"
 #include "metrics.h"
@@ -32,6 +33,7 @@
 #include "session.h"
 #include "signals.h"
 #include "sockstat.h"
+#include "tls.h"
 #include "visemed/encode.h"
 #include "watch.h"
 #include "capture.h"
@@ -52,6 +54,8 @@ struct conn {
 	struct vm_session *session;
 	struct conn *prev, *next;
 	bool is_http;
+	unsigned roles;     /* enum vm_role: what its token may do */
+	uint64_t principal; /* its token's (auth.h); 0: no token */
 	/* outgoing */
 	unsigned char *frame; /* LWS_PRE + frame_cap */
 	size_t frame_cap, frame_len;
@@ -415,6 +419,116 @@ static void conn_destroy(struct conn *c)
 	memset(c->ctrl, 0, sizeof c->ctrl);
 }
 
+/* ---- who may connect (auth.h) ---- */
+
+/* A request header's value in buf; NULL when there is none, "" when it does
+ * not fit (no token or Origin that long is ours). */
+static const char *header(struct lws *wsi, enum lws_token_indexes t, char *buf, int cap)
+{
+	if (lws_hdr_total_length(wsi, t) <= 0)
+		return NULL;
+	return lws_hdr_copy(wsi, buf, cap, t) >= 0 ? buf : "";
+}
+
+/* What the request's token grants: 0, or the HTTP status that refuses it
+ * (403: a browser's page from an Origin not allowed; 401: no token, or not
+ * one of ours). */
+static int request_grant(struct lws *wsi, bool check_origin, struct vm_grant *g)
+{
+	char origin[320], host[320], authz[320], query[320];
+	if (check_origin &&
+	    !vm_auth_origin_allowed(srv.cfg.auth, header(wsi, WSI_TOKEN_ORIGIN, origin, sizeof origin),
+				    header(wsi, WSI_TOKEN_HOST, host, sizeof host)))
+		return HTTP_STATUS_FORBIDDEN;
+	const char *q = lws_get_urlarg_by_name(wsi, "access_token=", query, sizeof query);
+	const char *a = header(wsi, WSI_TOKEN_HTTP_AUTHORIZATION, authz, sizeof authz);
+	return vm_auth_check(srv.cfg.auth, a, q, g) < 0 ? HTTP_STATUS_UNAUTHORIZED : 0;
+}
+
+static const char *refusal(int status)
+{
+	return status == HTTP_STATUS_UNAUTHORIZED
+		       ? "unauthorized: this daemon wants a token (Authorization: Bearer TOKEN, or "
+			 "?access_token=TOKEN in the URL)\n"
+		       : "forbidden: this token lacks the role, or this Origin may not connect "
+			 "(allowed_origins in the daemon's configuration)\n";
+}
+
+/* Status, headers and body of a refusal at once (an upgrade's answer must
+ * be complete when LWS_CALLBACK_HTTP_CONFIRM_UPGRADE returns).  0 or -1. */
+static int http_refuse(struct lws *wsi, int status)
+{
+	const char *body = refusal(status);
+	size_t n = strlen(body);
+	unsigned char buf[LWS_PRE + 1024], *start = buf + LWS_PRE, *p = start,
+					   *end = buf + sizeof buf - 1;
+	static const char challenge[] = "Bearer realm=\"visemed\"";
+	if (lws_add_http_common_headers(wsi, (unsigned int)status, "text/plain; charset=utf-8", n,
+					&p, end) ||
+	    (status == HTTP_STATUS_UNAUTHORIZED &&
+	     lws_add_http_header_by_token(wsi, WSI_TOKEN_HTTP_WWW_AUTHENTICATE,
+					  (const unsigned char *)challenge, sizeof challenge - 1, &p,
+					  end)) ||
+	    lws_finalize_http_header(wsi, &p, end) || (size_t)(end - p) < n)
+		return -1;
+	memcpy(p, body, n);
+	p += n;
+	return lws_write(wsi, start, (size_t)(p - start), LWS_WRITE_HTTP) < (int)(p - start) ? -1
+											     : 0;
+}
+
+/* Before a WebSocket upgrade: the Origin and the token.  0 lets it proceed,
+ * 1 says the refusal has been written, -1 hangs up. */
+static int confirm_upgrade(struct lws *wsi)
+{
+	struct vm_grant g;
+	int status = request_grant(wsi, true, &g);
+	if (!status)
+		return 0;
+	return http_refuse(wsi, status) < 0 ? -1 : 1;
+}
+
+/* The connection's token may use session `id` with some role: note its
+ * roles and principal; else a fatal forbidden. */
+static bool conn_may_use(struct conn *c, struct lws *wsi, const char *id)
+{
+	struct vm_grant g;
+	char msg[160];
+	if (request_grant(wsi, false, &g)) /* checked at the upgrade; a reload may fall between */
+		snprintf(msg, sizeof msg, "this connection's token is no longer valid");
+	else if (!(g.roles & (VM_ROLE_WATCH | VM_ROLE_PRODUCE)))
+		snprintf(msg, sizeof msg, "this token may neither watch nor produce (its roles)");
+	else if (!vm_auth_session_allowed(srv.cfg.auth, &g, id))
+		snprintf(msg, sizeof msg, "this token may not use session %s (its sessions)", id);
+	else {
+		c->roles = g.roles;
+		if (g.authenticated)
+			c->principal = g.principal;
+		return true;
+	}
+	send_fatal(c, VM_ERR_FORBIDDEN, msg);
+	return false;
+}
+
+/* Listening beyond loopback without tokens must be asked for. */
+static int check_exposure(const char *address, const struct vm_auth *auth, const char *who)
+{
+	if (vm_auth_required(auth) || vm_auth_address_is_loopback(address))
+		return 0;
+	if (!vm_auth_allow_unauthenticated(auth)) {
+		fprintf(stderr, "%s: %s is not a loopback address, and without tokens anyone who "
+				"reaches it could connect: configure auth.tokens or auth.token_file "
+				"(docs/OPERATIONS.md, Security), listen on 127.0.0.1, or set "
+				"auth.allow_unauthenticated\n",
+			who, address[0] ? address : "(every interface)");
+		return -1;
+	}
+	fprintf(stderr, "visemed: warning: listening on %s without tokens "
+			"(auth.allow_unauthenticated): anyone who reaches this port may connect\n",
+		address[0] ? address : "every interface");
+	return 0;
+}
+
 static void on_established(struct conn *c, struct lws *wsi)
 {
 	char path[256] = "", id[72];
@@ -433,6 +547,8 @@ static void on_established(struct conn *c, struct lws *wsi)
 			   "connect to /v1/sessions/{id}, id of 1-64 characters A-Za-z0-9_.-");
 		return;
 	}
+	if (!conn_may_use(c, wsi, id))
+		return;
 	struct vm_session *s = open_session(id);
 	if (!s) {
 		char msg[128];
@@ -453,6 +569,13 @@ static void on_receive(struct conn *c, const void *in, size_t len)
 	bool first = lws_is_first_fragment(wsi), last = lws_is_final_fragment(wsi);
 	if (!c->session)
 		return;
+	if (!(c->roles & VM_ROLE_PRODUCE)) {
+		if (!c->close_after)
+			send_fatal(c, VM_ERR_FORBIDDEN,
+				   "this connection's token may watch, not produce: it may send "
+				   "nothing (its roles lack \"produce\")");
+		return;
+	}
 	int64_t now = now_ns();
 	if (lws_frame_is_binary(wsi)) {
 		vm_session_audio(c->session, c, in, len, first, last, now);
@@ -492,16 +615,28 @@ static void on_receive(struct conn *c, const void *in, size_t len)
 
 /* ---- HTTP ---- */
 
+/* /metrics with tokens configured: 401 without a valid token, 403 with one
+ * that lacks the metrics role; 0 lets it through. */
+static int metrics_refused(struct lws *wsi)
+{
+	struct vm_grant g;
+	int status = request_grant(wsi, false, &g);
+	return status ? status : (g.roles & VM_ROLE_METRICS) ? 0 : HTTP_STATUS_FORBIDDEN;
+}
+
 static int http_request(struct conn *c, struct lws *wsi, const char *uri)
 {
 	memset(c, 0, sizeof *c);
 	c->is_http = true;
-	int status = HTTP_STATUS_OK;
+	int status = HTTP_STATUS_OK, refused = !strcmp(uri, "/metrics") ? metrics_refused(wsi) : 0;
 	const char *type = "text/plain; charset=utf-8";
 	if (!strcmp(uri, "/healthz")) {
 		c->http_body = strdup(srv.stopping ? "stopping\n" : "ok\n");
 		if (srv.stopping)
 			status = HTTP_STATUS_SERVICE_UNAVAILABLE;
+	} else if (refused) {
+		status = refused;
+		c->http_body = strdup(refusal(status));
 	} else if (!strcmp(uri, "/metrics")) {
 		size_t cap = 16384;
 		c->http_body = malloc(cap);
@@ -521,7 +656,12 @@ static int http_request(struct conn *c, struct lws *wsi, const char *uri)
 	c->http_len = strlen(c->http_body);
 	unsigned char hdr[LWS_PRE + 512], *start = hdr + LWS_PRE, *p = start,
 					  *end = hdr + sizeof hdr - 1;
+	static const char challenge[] = "Bearer realm=\"visemed\"";
 	if (lws_add_http_common_headers(wsi, (unsigned int)status, type, c->http_len, &p, end) ||
+	    (status == HTTP_STATUS_UNAUTHORIZED &&
+	     lws_add_http_header_by_token(wsi, WSI_TOKEN_HTTP_WWW_AUTHENTICATE,
+					  (const unsigned char *)challenge, sizeof challenge - 1, &p,
+					  end)) ||
 	    lws_finalize_write_http_header(wsi, start, &p, end))
 		return -1;
 	lws_callback_on_writable(wsi);
@@ -751,6 +891,8 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 	case LWS_CALLBACK_CLOSED:
 		conn_destroy(c);
 		break;
+	case LWS_CALLBACK_HTTP_CONFIRM_UPGRADE:
+		return confirm_upgrade(wsi);
 	case LWS_CALLBACK_HTTP:
 		return http_request(c, wsi, in ? (const char *)in : "/");
 	case LWS_CALLBACK_HTTP_WRITEABLE:
@@ -796,13 +938,33 @@ static void reload(void)
 	char why[320];
 	if (srv.config_path && vm_server_config_load(srv.config_path, &c, why, sizeof why) < 0) {
 		fprintf(stderr, "visemed: reload failed, keeping the running settings: %s\n", why);
+		vm_server_config_destroy(&c);
 		return;
 	}
 	if (srv.overrides)
 		srv.overrides(&c, srv.overrides_arg);
+	if (strcmp(c.tls.cert, srv.cfg.tls.cert) || strcmp(c.tls.key, srv.cfg.tls.key)) {
+		fprintf(stderr, "visemed: reload: other tls.cert or tls.key files need a restart; "
+				"the running ones are read again\n");
+		c.tls = srv.cfg.tls;
+	}
+	if (check_exposure(srv.cfg.address, c.auth, "visemed: reload failed, keeping the running "
+						  "settings") < 0) {
+		vm_server_config_destroy(&c);
+		return;
+	}
+	/* A certificate renewed in place applies to new connections; checked
+	 * first, since libwebsockets cannot say whether loading it worked. */
+	if (c.tls.cert[0] && vm_tls_check(c.tls.cert, c.tls.key, why, sizeof why) < 0) {
+		fprintf(stderr, "visemed: reload failed, keeping the running settings and "
+				"certificate: %s\n", why);
+		vm_server_config_destroy(&c);
+		return;
+	}
 	struct vm_model *m = NULL;
 	if (load_model(&m, &c) < 0) {
 		fprintf(stderr, "visemed: reload failed, keeping the running settings\n");
+		vm_server_config_destroy(&c);
 		return;
 	}
 	/* What cannot change without a restart. */
@@ -831,6 +993,7 @@ static void reload(void)
 			fprintf(stderr, "visemed: reload failed (out of memory), keeping the running "
 					"settings\n");
 			vm_model_unref(m);
+			vm_server_config_destroy(&c);
 			return;
 		}
 		srv.sessions = grown;
@@ -841,13 +1004,19 @@ static void reload(void)
 	snprintf(c.address, sizeof c.address, "%s", srv.cfg.address);
 	c.port = srv.cfg.port;
 	c.capture = srv.cfg.capture;
+	vm_auth_unref(srv.cfg.auth); /* open connections keep what they were granted */
 	srv.cfg = c;
+	if (c.tls.cert[0])
+		lws_tls_cert_updated(vm_loop_context(srv.loop), c.tls.cert, c.tls.key, NULL, 0, NULL,
+				     0);
 	struct vm_session_config sc = session_config();
 	for (size_t i = 0; i < srv.n_sessions; i++)
 		vm_session_set_config(srv.sessions[i], &sc);
 	vm_model_unref(old); /* utterances running on it hold references of their own */
-	fprintf(stderr, "visemed: reloaded: limits and log now; the model and lookahead "
-			"from each session's next utterance\n");
+	fprintf(stderr, "visemed: reloaded: limits, log, tokens (%zu%s) and Origins now%s; the "
+			"model and lookahead from each session's next utterance\n",
+		vm_auth_token_count(c.auth), vm_auth_token_file(c.auth) ? ", token_file read" : "",
+		c.tls.cert[0] ? ", the certificate for new connections" : "");
 }
 
 /* The clock ticks at 4 x fps, so that a frame leaves within a quarter of
@@ -958,8 +1127,16 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	vm_signals_prepare(); /* before any thread exists */
 	signal(SIGPIPE, SIG_IGN);
 
+	char why[320];
+	if (check_exposure(cfg->address, cfg->auth, "visemed serve") < 0)
+		return 1;
+	if (cfg->tls.cert[0] && vm_tls_check(cfg->tls.cert, cfg->tls.key, why, sizeof why) < 0) {
+		fprintf(stderr, "visemed serve: %s\n", why);
+		return 1;
+	}
 	if (load_model(&srv.model, cfg) < 0)
 		return 1;
+	srv.cfg.auth = vm_auth_ref(cfg->auth);
 	srv.sessions_cap = cfg->max_sessions + 1;
 	srv.sessions = calloc(srv.sessions_cap, sizeof *srv.sessions);
 	if (!srv.sessions) {
@@ -975,12 +1152,19 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_VALIDATE_UTF8;
 	info.fd_limit_per_thread = 0;
 	info.timeout_secs = 10;
+	if (cfg->tls.cert[0]) {
+		info.options |= LWS_SERVER_OPTION_DO_SSL_GLOBAL_INIT;
+		info.ssl_cert_filepath = cfg->tls.cert;
+		info.ssl_private_key_filepath = cfg->tls.key;
+	}
 	if (start_backends(&info) < 0 || start_capture() < 0)
 		goto out;
 	write_port_file();
-	fprintf(stderr, "visemed: serving on %s:%d (WebSocket /v1/sessions/{id}, /healthz, "
-			"/metrics)\n",
-		cfg->address, lws_get_vhost_listen_port(srv.vh));
+	fprintf(stderr, "visemed: serving on %s:%d (%s /v1/sessions/{id}, %s /healthz and "
+			"/metrics; %s)\n",
+		cfg->address, lws_get_vhost_listen_port(srv.vh), cfg->tls.cert[0] ? "wss://" : "ws://",
+		cfg->tls.cert[0] ? "https://" : "http://",
+		vm_auth_required(cfg->auth) ? "tokens required" : "no tokens");
 	srv.notify = vm_notify_new();
 	vm_notify_ready(srv.notify);
 	vm_loop_run(srv.loop); /* until stop_loop() */
@@ -996,6 +1180,7 @@ out:
 		vm_session_free(srv.sessions[i]);
 	free(srv.sessions);
 	vm_model_unref(srv.model);
+	vm_auth_unref(srv.cfg.auth);
 	vm_notify_free(srv.notify);
 	if (rc == 0)
 		fprintf(stderr, "visemed: stopped\n");

@@ -7,6 +7,8 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+struct vm_auth;
+
 struct vm_server_config {
 	char address[64]; /* listen address; default 127.0.0.1 */
 	int port;         /* default 7681; 0 = any free port */
@@ -33,19 +35,29 @@ struct vm_server_config {
 	 * this build and this kernel have. */
 	char event_loop[8];   /* "auto", "libev", "poll" */
 	char frame_writes[9]; /* "auto", "io_uring", "send" */
+	/* Tokens and Origins (auth.h): NULL, or one reference the config
+	 * owns (vm_server_config_destroy); copies of the struct share it. */
+	struct vm_auth *auth;
+	struct {
+		char cert[1024], key[1024]; /* PEM files; both empty: no TLS */
+	} tls;
 };
 
 void vm_server_config_init(struct vm_server_config *c);
+/* Drops c->auth. */
+void vm_server_config_destroy(struct vm_server_config *c);
 
 /* Reads a daemon configuration (config/visemed.json documents every key)
- * over the values already in *c.  Returns 0, or a negative errno with a
+ * over the values already in *c (the token file that "auth" names too; its
+ * tokens replace c->auth).  Returns 0, or a negative errno with a
  * reason that names the file and key. */
 int vm_server_config_load(const char *path, struct vm_server_config *c, char *why,
 			  size_t why_len);
 
 /* Runs until SIGTERM or SIGINT.  `config_path` (may be NULL) is re-read on
  * SIGHUP, with `overrides` applied again on top (command-line options).
- * Returns the process exit status. */
+ * Takes a reference of its own to c->auth.  Returns the process exit
+ * status. */
 int vm_server_run(const struct vm_server_config *c, const char *config_path,
 		  void (*overrides)(struct vm_server_config *c, void *arg), void *arg);
 

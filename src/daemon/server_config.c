@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "auth.h"
 #include "jsonc.h"
 #include "server.h"
 
@@ -28,6 +29,12 @@ void vm_server_config_init(struct vm_server_config *c)
 	c->capture.recognise = true;
 	snprintf(c->event_loop, sizeof c->event_loop, "auto");
 	snprintf(c->frame_writes, sizeof c->frame_writes, "auto");
+}
+
+void vm_server_config_destroy(struct vm_server_config *c)
+{
+	vm_auth_unref(c->auth);
+	c->auth = NULL;
 }
 
 /* obj.key as one of the names in `allowed` (NULL-terminated). */
@@ -110,10 +117,25 @@ int vm_server_config_load(const char *path, struct vm_server_config *sc, char *w
 	choice(&c, be, "event_loop", "backends", loops, sc->event_loop, sizeof sc->event_loop);
 	choice(&c, be, "frame_writes", "backends", writes, sc->frame_writes,
 	       sizeof sc->frame_writes);
+	const cJSON *tls = cJSON_GetObjectItemCaseSensitive(root, "tls");
+	vm_jsonc_string(&c, tls, "cert", "tls", sc->tls.cert, sizeof sc->tls.cert);
+	vm_jsonc_string(&c, tls, "key", "tls", sc->tls.key, sizeof sc->tls.key);
+	if (!c.failed && !sc->tls.cert[0] != !sc->tls.key[0])
+		vm_jsonc_fail(&c, "tls: want both \"cert\" and \"key\" (PEM files), or neither");
+	struct vm_auth *auth = NULL;
+	if (!c.failed) {
+		e = vm_auth_load(cJSON_GetObjectItemCaseSensitive(root, "auth"),
+				 cJSON_GetObjectItemCaseSensitive(root, "allowed_origins"), &auth,
+				 inner, sizeof inner);
+		if (e < 0)
+			c.failed = true;
+	}
 	cJSON_Delete(root);
 	if (c.failed) {
 		snprintf(why, why_len, "%s: %s", path, inner);
-		return -EINVAL;
+		return e < 0 ? e : -EINVAL;
 	}
+	vm_auth_unref(sc->auth);
+	sc->auth = auth;
 	return 0;
 }

@@ -28,6 +28,7 @@ static const struct {
 	[VM_ERR_BAD_PATH] = {"bad_path", true},
 	[VM_ERR_TOO_SLOW] = {"too_slow", true},
 	[VM_ERR_SHUTDOWN] = {"shutdown", true},
+	[VM_ERR_FORBIDDEN] = {"forbidden", true},
 };
 
 const char *vm_error_code_name(enum vm_error_code e)

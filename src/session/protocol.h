@@ -26,6 +26,7 @@ enum vm_error_code {
 	VM_ERR_BAD_PATH,
 	VM_ERR_TOO_SLOW,
 	VM_ERR_SHUTDOWN,
+	VM_ERR_FORBIDDEN, /* the connection's token lacks the role or session */
 	VM_ERR_COUNT
 };
 

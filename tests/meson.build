@@ -64,6 +64,9 @@ test('session',
 if lws_dep.found()
   test('serve', python, args: [files('test_serve.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+  # Tokens, Origins and TLS (certificates made with the openssl command).
+  test('security', python, args: [files('test_security.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
 endif
 
 if lws_dep.found() and portaudio_dep.found() and espeak_dep.found()

@@ -454,27 +454,31 @@ static const char *refusal(int status)
 			 "(allowed_origins in the daemon's configuration)\n";
 }
 
-/* Status, headers and body of a refusal at once (an upgrade's answer must
- * be complete when LWS_CALLBACK_HTTP_CONFIRM_UPGRADE returns).  0 or -1. */
+/* Status, headers and body of a refusal at once: an upgrade's answer must
+ * be complete when LWS_CALLBACK_HTTP_CONFIRM_UPGRADE returns, and is written
+ * by hand because libwebsockets has not yet read the request's HTTP version
+ * then (its lws_add_http_header_status() would say HTTP/1.0, which
+ * WebSocket clients refuse).  libwebsockets closes the connection after it.
+ * 0 or -1. */
 static int http_refuse(struct lws *wsi, int status)
 {
+	unsigned char buf[LWS_PRE + 1024], *start = buf + LWS_PRE;
 	const char *body = refusal(status);
-	size_t n = strlen(body);
-	unsigned char buf[LWS_PRE + 1024], *start = buf + LWS_PRE, *p = start,
-					   *end = buf + sizeof buf - 1;
-	static const char challenge[] = "Bearer realm=\"visemed\"";
-	if (lws_add_http_common_headers(wsi, (unsigned int)status, "text/plain; charset=utf-8", n,
-					&p, end) ||
-	    (status == HTTP_STATUS_UNAUTHORIZED &&
-	     lws_add_http_header_by_token(wsi, WSI_TOKEN_HTTP_WWW_AUTHENTICATE,
-					  (const unsigned char *)challenge, sizeof challenge - 1, &p,
-					  end)) ||
-	    lws_finalize_http_header(wsi, &p, end) || (size_t)(end - p) < n)
+	int n = snprintf((char *)start, sizeof buf - LWS_PRE,
+			 "HTTP/1.1 %d %s\r\n"
+			 "content-type: text/plain; charset=utf-8\r\n"
+			 "content-length: %zu\r\n"
+			 "%s"
+			 "connection: close\r\n\r\n%s",
+			 status, status == HTTP_STATUS_UNAUTHORIZED ? "Unauthorized" : "Forbidden",
+			 strlen(body),
+			 status == HTTP_STATUS_UNAUTHORIZED
+				 ? "www-authenticate: Bearer realm=\"visemed\"\r\n"
+				 : "",
+			 body);
+	if (n < 0 || (size_t)n >= sizeof buf - LWS_PRE)
 		return -1;
-	memcpy(p, body, n);
-	p += n;
-	return lws_write(wsi, start, (size_t)(p - start), LWS_WRITE_HTTP) < (int)(p - start) ? -1
-											     : 0;
+	return lws_write(wsi, start, (size_t)n, LWS_WRITE_HTTP) < n ? -1 : 0;
 }
 
 /* Before a WebSocket upgrade: the Origin and the token.  0 lets it proceed,

@@ -67,6 +67,9 @@ if lws_dep.found()
   # The attacks of the adversarial run, one regression test each.
   test('attacks', python, args: [files('test_attacks.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # Tokens, Origins and TLS (certificates made with the openssl command).
+  test('security', python, args: [files('test_security.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
 endif
 
 if lws_dep.found() and portaudio_dep.found() and espeak_dep.found()

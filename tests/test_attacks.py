@@ -1,7 +1,7 @@
 """The attacks of an adversarial run against visemed serve, each a
 regression test: the daemon started on loopback, hostile clients on real
-sockets (python3-websockets), the victim a real producer.  The daemon, its
-clients and the speech are test_serve.py's.
+sockets (python3-websockets), the victim a real producer.  The daemon and
+its clients are serve_util.py's, the speech test_serve.py's.
 
 Each test fails on the daemon before the fix it names: audio injection into
 another session's message, takeover after `ended`, lock-out by connections
@@ -16,7 +16,8 @@ import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
 import test_serve as ts  # noqa: E402
-from test_serve import Client, Daemon, arun, note, speech, start_msg, utterance  # noqa: E402
+from serve_util import Client, Daemon, arun, note, start_msg  # noqa: E402
+from test_serve import speech, utterance  # noqa: E402
 
 
 def test_no_audio_injection():

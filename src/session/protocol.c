@@ -30,6 +30,7 @@ static const struct {
 	[VM_ERR_SHUTDOWN] = {"shutdown", true},
 	[VM_ERR_LIMIT] = {"limit", false},
 	[VM_ERR_TOO_MANY_CONNECTIONS] = {"too_many_connections", true},
+	[VM_ERR_FORBIDDEN] = {"forbidden", true},
 };
 
 const char *vm_error_code_name(enum vm_error_code e)

@@ -94,11 +94,13 @@ test('align',
     c_args: align_test_args),
   protocol: 'tap', env: tap_env, timeout: 300)
 
-# The phone recogniser on espeak-ng's speech, made by `visemed say`; without
-# PocketSphinx, the -ENOSYS of recognise_none.c.
-test('recognise',
-  executable('test-recognise', 'test_recognise.c',
-    dependencies: [core_dep, cmocka_dep, sndfile_dep, cjson_dep, m_dep],
-    c_args: pocketsphinx_dep.found() ? ['-DVM_TEST_RECOGNISER=1'] : []),
-  protocol: 'tap', env: tap_env + ['VISEMED=' + visemed.full_path()], depends: visemed,
-  timeout: 600)
+# The phone recogniser on espeak-ng's speech, made by `visemed say`, once per
+# back end; allphone without PocketSphinx: the -ENOSYS of recognise_none.c.
+test_recognise = executable('test-recognise', 'test_recognise.c',
+  dependencies: [core_dep, cmocka_dep, sndfile_dep, cjson_dep, m_dep],
+  c_args: pocketsphinx_dep.found() ? [] : ['-DVM_TEST_NO_ALLPHONE=1'])
+foreach method : ['spectral', 'allphone']
+  test('recognise-' + method, test_recognise,
+    protocol: 'tap', env: tap_env + ['VISEMED=' + visemed.full_path(),
+      'VM_TEST_RECOGNISE_METHOD=' + method], depends: visemed, timeout: 600)
+endforeach

@@ -8,10 +8,13 @@
  * consonant, silence), both decoded through visemed/phoneme.h.  Other rates
  * than espeak-ng's 22.05 kHz are made here by a windowed-sinc resampler.
  *
- * Builds: without PocketSphinx (recognise_none.c) only the -ENOSYS test
- * runs; without espeak-ng (no `visemed say`) the tests that need speech are
- * skipped, and without the model (pocketsphinx-en-us) every test that needs
- * it.  VM_TEST_RECOGNISE_VERBOSE=1 prints each utterance's figures.
+ * Back ends: VM_TEST_RECOGNISE_METHOD names the one under test (meson runs
+ * the file once per back end): "spectral" (the default) or "allphone".
+ * Builds: without PocketSphinx allphone is recognise_none.c, and only its
+ * -ENOSYS test runs; without espeak-ng (no `visemed say`) the tests that
+ * need speech are skipped, and without the model (pocketsphinx-en-us) every
+ * allphone test that needs it.  VM_TEST_RECOGNISE_VERBOSE=1 prints each
+ * utterance's figures.
  */
 #include <errno.h>
 #include <math.h>
@@ -29,7 +32,13 @@
 
 #include "visemed/recognise.h"
 
-#ifdef VM_TEST_RECOGNISER
+static const char *method = "spectral";
+
+static bool allphone(void)
+{
+	return !strcmp(method, "allphone");
+}
+
 
 #include <cjson/cJSON.h>
 #include <sndfile.h>
@@ -190,6 +199,7 @@ static int setup(void **state)
 		say(i, &speech[i]);
 	struct vm_recogniser_config c;
 	vm_recogniser_config_init(&c, 16000);
+	c.method = method;
 	struct vm_recogniser *r = NULL;
 	char why[512] = "";
 	if (vm_recogniser_new(&c, &r, why, sizeof why) < 0)
@@ -284,6 +294,7 @@ static struct vm_recogniser *make(double rate, double delay)
 {
 	struct vm_recogniser_config c;
 	vm_recogniser_config_init(&c, rate);
+	c.method = method;
 	if (delay >= 0)
 		c.delay_s = delay;
 	struct vm_recogniser *r = NULL;
@@ -390,6 +401,8 @@ static void expect_well_formed(const struct list *l, double dur)
 
 /* Final between delay and delay + one block after its end, but for what
  * vm_recogniser_finish made final (known at the end of the audio). */
+/* allphone: a phoneme is final delay (to a block) after its end; spectral:
+ * at most its own delay after, never before (`delay` is then that). */
 static void expect_finality(const struct list *l, double delay, double dur)
 {
 	size_t early = 0;
@@ -400,7 +413,9 @@ static void expect_finality(const struct list *l, double delay, double dur)
 			continue;
 		}
 		double late = v->known_s - v->end_s;
-		if (late > delay + BLOCK_S + 1e-9 || late < delay - 1e-9)
+		bool wrong = allphone() ? late > delay + BLOCK_S + 1e-9 || late < delay - 1e-9
+					: late > delay + 1e-9 || late < -1e-9;
+		if (wrong)
 			fail_msg(
 			    "phoneme %zu (%s %.4f-%.4f) final at %.4f s: %.4f s after its end, "
 			    "delay %.2f",
@@ -408,6 +423,18 @@ static void expect_finality(const struct list *l, double delay, double dur)
 	}
 	/* What the end leaves to finish() is what ends in its last delay. */
 	assert_true(early < l->n);
+}
+
+/* What expect_finality() checks against: the delay asked for (allphone)
+ * or the back end's own. */
+static double finality(double rate, double delay)
+{
+	if (allphone())
+		return delay < 0 ? 0.2 : delay;
+	struct vm_recogniser *r = make(rate, delay);
+	double d = vm_recogniser_delay_s(r);
+	vm_recogniser_free(r);
+	return d;
 }
 
 static enum cls class_at(const struct list *l, double t)
@@ -469,8 +496,24 @@ static void test_config_defaults(void **state)
 	assert_float_equal(c.delay_s, 0.2, 1e-12);
 	vm_recogniser_config_init(NULL, 16000); /* does nothing */
 
+	assert_null(c.method);
+
 	NEED_MODEL();
 	struct vm_recogniser *r = make(16000, -1);
+	if (!allphone()) { /* its delay is its own, about 0.1 s */
+		double d = vm_recogniser_delay_s(r);
+		assert_true(d > 0.05 && d < 0.15);
+		vm_recogniser_free(r);
+		r = make(48000, 0.3);
+		assert_true(vm_recogniser_delay_s(r) == d);
+		vm_recogniser_free(r);
+		vm_recogniser_config_init(&c, 16000);
+		c.method = "nonesuch";
+		char why[512] = "";
+		assert_int_equal(vm_recogniser_new(&c, &r, why, sizeof why), -EINVAL);
+		assert_non_null(strstr(why, "nonesuch"));
+		return;
+	}
 	assert_float_equal(vm_recogniser_delay_s(r), 0.2, 1e-12);
 	vm_recogniser_free(r);
 	r = make(48000, 0.125);
@@ -478,6 +521,7 @@ static void test_config_defaults(void **state)
 	vm_recogniser_free(r);
 	/* The package's folder works as well as the acoustic model's. */
 	vm_recogniser_config_init(&c, 16000);
+	c.method = method;
 	c.model_dir = "/usr/share/pocketsphinx/model/en-us";
 	char why[512];
 	assert_int_equal(vm_recogniser_new(&c, &r, why, sizeof why), 0);
@@ -488,6 +532,7 @@ static void expect_einval(double rate, double delay, const char *word)
 {
 	struct vm_recogniser_config c;
 	vm_recogniser_config_init(&c, rate);
+	c.method = method;
 	c.delay_s = delay;
 	struct vm_recogniser *r = (struct vm_recogniser *)&c; /* must stay as it is */
 	char why[512] = "";
@@ -512,6 +557,7 @@ static void test_bad_config(void **state)
 	assert_null(r);
 	struct vm_recogniser_config c;
 	vm_recogniser_config_init(&c, 16000);
+	c.method = method;
 	assert_int_equal(vm_recogniser_new(&c, NULL, why, sizeof why), -EINVAL);
 	/* No room for a reason is no reason to crash. */
 	c.sample_rate_hz = 1;
@@ -521,8 +567,13 @@ static void test_bad_config(void **state)
 
 static void test_missing_model(void **state)
 {
+	if (!allphone()) {
+		printf("# the spectral recogniser's weights are built in\n");
+		skip();
+	}
 	struct vm_recogniser_config c;
 	vm_recogniser_config_init(&c, 16000);
+	c.method = method;
 	c.model_dir = "/nonexistent/visemed-test/en-us";
 	struct vm_recogniser *r = NULL;
 	char why[512] = "";
@@ -533,6 +584,7 @@ static void test_missing_model(void **state)
 
 	NEED_MODEL(); /* the acoustic model must be there to get to the LM */
 	vm_recogniser_config_init(&c, 16000);
+	c.method = method;
 	c.phone_lm = "/nonexistent/visemed-test/phone.lm.bin";
 	assert_int_equal(vm_recogniser_new(&c, &r, why, sizeof why), -ENOENT);
 	assert_null(r);
@@ -637,7 +689,7 @@ static void test_finality_and_order(void **state)
 		for (size_t d = 0; d < sizeof delays / sizeof *delays; d++) {
 			struct list l = run(s->x, s->n, s->rate, 441, delays[d]);
 			expect_well_formed(&l, dur);
-			expect_finality(&l, delays[d] < 0 ? 0.2 : delays[d], dur);
+			expect_finality(&l, finality(s->rate, delays[d]), dur);
 			free_list(&l);
 		}
 	}
@@ -701,7 +753,7 @@ static void test_rates_and_accuracy(void **state)
 			double d = (double)m / rates[k], bal;
 			struct list l = run(y, m, rates[k], 480, -1);
 			expect_well_formed(&l, d);
-			expect_finality(&l, 0.2, d);
+			expect_finality(&l, finality(rates[k], -1), d);
 			double a = agreement(&l, s, fmin(d, dur), &bal);
 			if (verbose())
 				printf("# %s at %.0f Hz: %zu phonemes, class agreement %.3f, "
@@ -775,20 +827,8 @@ static void test_finish(void **state)
 	vm_recogniser_free(r);
 }
 
-int main(void)
-{
-	const struct CMUnitTest tests[] = {
-	    cmocka_unit_test(test_config_defaults),  cmocka_unit_test(test_bad_config),
-	    cmocka_unit_test(test_missing_model),    cmocka_unit_test(test_null_safety),
-	    cmocka_unit_test(test_chunk_invariance), cmocka_unit_test(test_finality_and_order),
-	    cmocka_unit_test(test_silence),	     cmocka_unit_test(test_rates_and_accuracy),
-	    cmocka_unit_test(test_reset_equals_new), cmocka_unit_test(test_finish),
-	};
-	return cmocka_run_group_tests_name("recognise", tests, setup, teardown);
-}
-
-#else /* a build without a recogniser: recognise_none.c */
-
+#ifdef VM_TEST_NO_ALLPHONE
+/* allphone in a build without PocketSphinx: recognise_none.c */
 static void test_none(void **state)
 {
 	struct vm_recogniser_config c;
@@ -797,12 +837,12 @@ static void test_none(void **state)
 	assert_null(c.model_dir);
 	assert_null(c.phone_lm);
 	assert_float_equal(c.delay_s, 0.2, 1e-12);
+	c.method = "allphone";
 	struct vm_recogniser *r = (struct vm_recogniser *)&c;
 	char why[512] = "";
 	assert_int_equal(vm_recogniser_new(&c, &r, why, sizeof why), -ENOSYS);
 	assert_ptr_equal(r, (struct vm_recogniser *)&c);
-	assert_string_equal(why,
-			    "this build has no phone recogniser (build with libpocketsphinx-dev)");
+	assert_non_null(strstr(why, "libpocketsphinx-dev"));
 	assert_int_equal(vm_recogniser_new(&c, &r, NULL, 0), -ENOSYS);
 	struct vm_recognised v;
 	vm_recogniser_free(NULL);
@@ -813,13 +853,28 @@ static void test_none(void **state)
 	assert_true(vm_recogniser_push_s16(NULL, NULL, 0) < 0);
 	assert_true(vm_recogniser_finish(NULL) < 0);
 }
+#endif
 
 int main(void)
 {
+	const char *m = getenv("VM_TEST_RECOGNISE_METHOD");
+	if (m && *m)
+		method = m;
+#ifdef VM_TEST_NO_ALLPHONE
+	if (allphone()) {
+		const struct CMUnitTest none[] = {
+		    cmocka_unit_test(test_none),
+		};
+		return cmocka_run_group_tests_name("recognise", none, NULL, NULL);
+	}
+#endif
 	const struct CMUnitTest tests[] = {
-	    cmocka_unit_test(test_none),
+	    cmocka_unit_test(test_config_defaults),  cmocka_unit_test(test_bad_config),
+	    cmocka_unit_test(test_missing_model),    cmocka_unit_test(test_null_safety),
+	    cmocka_unit_test(test_chunk_invariance), cmocka_unit_test(test_finality_and_order),
+	    cmocka_unit_test(test_silence),	     cmocka_unit_test(test_rates_and_accuracy),
+	    cmocka_unit_test(test_reset_equals_new), cmocka_unit_test(test_finish),
 	};
-	return cmocka_run_group_tests_name("recognise", tests, NULL, NULL);
+	return cmocka_run_group_tests_name("recognise", tests, setup, teardown);
 }
 
-#endif

@@ -15,16 +15,19 @@
  * come in time order without overlap.  vm_recogniser_finish() makes the
  * rest final.
  *
- * Back ends: recognise_pocketsphinx.c (PocketSphinx's allphone search on
- * Debian's pocketsphinx-en-us model: US English phones; other languages'
- * speech is recognised as the nearest English phones) or, in a build
- * without PocketSphinx, recognise_none.c, whose vm_recogniser_new() fails
- * with -ENOSYS.
+ * Back ends (the configuration's `method`): recognise_spectral.c, the
+ * default, a classifier of the viseme class of each 10 ms of audio (English
+ * phones; trained on espeak-ng voices by scripts/train-spectral.py), and
+ * recognise_pocketsphinx.c, PocketSphinx's allphone search on Debian's
+ * pocketsphinx-en-us model (US English phones), which a build without
+ * PocketSphinx replaces by recognise_none.c (vm_recogniser_new() fails with
+ * -ENOSYS for it).
  *
- * Memory and time: allocation happens in vm_recogniser_new() and while
- * audio is pushed (the decoder's lattice grows with the utterance; it is
- * restarted at pauses), so the recogniser is not [RT]; its cost per second
- * of audio is in docs/BENCHMARKS.md.  One thread at a time.
+ * Memory and time: allocation happens in vm_recogniser_new() and, for
+ * allphone, while audio is pushed (the decoder's lattice grows with the
+ * utterance; it is restarted at pauses), so the recogniser is not [RT]; its
+ * cost per second of audio is in docs/BENCHMARKS.md.  One thread at a
+ * time.
  *
  * Errors follow the convention of visemed/visemed.h.
  */
@@ -41,6 +44,13 @@ extern "C" {
 
 struct vm_recogniser_config {
 	double sample_rate_hz; /* of the audio pushed, 8000 ... 48000 */
+	/* How: "spectral" (the default; every build): a small neural network
+	 * over MFCC frames that names the viseme class of each 10 ms and
+	 * calls a phoneme final 80 ms after its end, whatever delay_s says;
+	 * "allphone": PocketSphinx's phone search (builds with PocketSphinx
+	 * and Debian's pocketsphinx-en-us).  docs/BENCHMARKS.md compares them.
+	 * NULL: the default. */
+	const char *method;
 	/* The acoustic model's folder (or the package folder above it) and the
 	 * phone language model; NULL: Debian's pocketsphinx-en-us
 	 * (/usr/share/pocketsphinx/model/en-us/en-us, en-us-phone.lm.bin). */

@@ -23,8 +23,8 @@
  *
  * A plan carries scratch space (KissFFT's), so it runs on one thread at a
  * time; pitch.c shares plans only among the analysers of one thread.
- * Making and freeing plans is not thread-safe (FFTW's planner) and is done
- * under the table cache's mutex.
+ * Making and freeing plans may happen on any thread (fft_fftw.c serialises
+ * FFTW's planner).
  */
 #ifndef VISEMED_FFT_H
 #define VISEMED_FFT_H

@@ -8,6 +8,7 @@
  */
 #include <errno.h>
 #include <fftw3.h>
+#include <pthread.h>
 #include <stdlib.h>
 
 #include "fft.h"
@@ -18,6 +19,10 @@ _Static_assert(sizeof(struct vm_fft_cpx) == sizeof(fftwf_complex),
 struct vm_fft {
 	fftwf_plan fwd, inv;
 };
+
+/* FFTW's planner is not thread-safe: every plan of the library (the pitch
+ * stage's, the spectral recogniser's) is made and destroyed under this. */
+static pthread_mutex_t planner = PTHREAD_MUTEX_INITIALIZER;
 
 int vm_fft_new(int n, struct vm_fft **out)
 {
@@ -33,8 +38,10 @@ int vm_fft_new(int n, struct vm_fft **out)
 	fftwf_complex *spec = fftwf_malloc(sizeof(fftwf_complex) * ((size_t)n / 2 + 1));
 	int rc = -ENOMEM;
 	if (f && in && res && spec) {
+		pthread_mutex_lock(&planner);
 		f->fwd = fftwf_plan_dft_r2c_1d(n, in, spec, FFTW_ESTIMATE);
 		f->inv = fftwf_plan_dft_c2r_1d(n, spec, res, FFTW_ESTIMATE);
+		pthread_mutex_unlock(&planner);
 		if (f->fwd && f->inv) {
 			*out = f;
 			f = NULL;
@@ -52,10 +59,12 @@ void vm_fft_free(struct vm_fft *f)
 {
 	if (!f)
 		return;
+	pthread_mutex_lock(&planner);
 	if (f->fwd)
 		fftwf_destroy_plan(f->fwd);
 	if (f->inv)
 		fftwf_destroy_plan(f->inv);
+	pthread_mutex_unlock(&planner);
 	free(f);
 }
 

@@ -7,6 +7,12 @@ default_model_c = custom_target('default-model',
   output: 'default_model.c',
   command: [python, files('../../scripts/embed.py'), 'vm_default_model_json', '@INPUT@', '@OUTPUT@'])
 
+# The spectral recogniser's weights (scripts/train-spectral.py makes them).
+spectral_json_c = custom_target('spectral-weights',
+  input: files('../../config/spectral.json'),
+  output: 'spectral_json.c',
+  command: [python, files('../../scripts/embed.py'), 'vm_spectral_json', '@INPUT@', '@OUTPUT@'])
+
 core_sources = files(
   'analyser.c',    # audio -> pitch/intensity track (facade)
   'pitch.c',       #   Boersma autocorrelation + fixed-lag path finder
@@ -22,10 +28,11 @@ core_sources = files(
   'encode.c',      # frames and messages as protocol JSON / CSV
   'pipeline.c',    # analyser + scheduler + encoder, as render and sessions run them
   'version.c',
-  'recognise.c',   # the recogniser's settings (its back end below)
+  'recognise.c',   # the recogniser: its settings and back ends
+  'recognise_spectral.c', # its default back end: MFCC frames, a small network
 )
 core_deps = [m_dep, fft_dep, cjson_dep, threads_dep] # threads: the table cache's mutex
-# The phone recogniser: PocketSphinx when it is there (option recognise),
+# The allphone recogniser: PocketSphinx when it is there (option recognise),
 # else the back end that says what to install.
 if pocketsphinx_dep.found()
   core_sources += files('recognise_pocketsphinx.c')
@@ -48,6 +55,7 @@ else
 endif
 
 libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
+  spectral_json_c,
   include_directories: [public_inc, util_inc],
   dependencies: core_deps,
   c_args: '-DVM_VERSION="@0@"'.format(meson.project_version()),

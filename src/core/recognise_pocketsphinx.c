@@ -57,7 +57,7 @@
 
 #include <pocketsphinx.h>
 
-#include "visemed/recognise.h"
+#include "recognise_backend.h"
 
 #define MODEL_DIR "/usr/share/pocketsphinx/model/en-us/en-us"
 #define PHONE_LM "/usr/share/pocketsphinx/model/en-us/en-us-phone.lm.bin"
@@ -80,14 +80,13 @@
 #define PAUSE_S 0.15   /* a pause at least this long (before the guard) ... */
 #define MIN_UTT_S 2.0  /* ... in an utterance at least this long restarts it */
 #define MAX_UTT_S 10.0 /* longer utterances restart at a phone boundary */
-#define MAX_DELAY_S 30.0
 
 struct seg {
 	char sym[8];
 	int64_t s, e; /* RATE samples from the stream's start */
 };
 
-struct vm_recogniser {
+struct allphone {
 	struct vm_recogniser_config cfg;
 	ps_decoder_t *ps;
 	/* The cepstral mean as ps_init() leaves it, put back by reset so that
@@ -262,21 +261,6 @@ __attribute__((format(printf, 3, 4))) static void say(char *why, size_t why_len,
 	va_end(ap);
 }
 
-static int check(const struct vm_recogniser_config *c, char *why, size_t why_len)
-{
-	if (!(c->sample_rate_hz >= 8000 && c->sample_rate_hz <= 48000)) {
-		say(why, why_len, "sample rate %g Hz: the recogniser takes 8000 to 48000 Hz",
-		    c->sample_rate_hz);
-		return -EINVAL;
-	}
-	if (!(c->delay_s >= 0 && c->delay_s <= MAX_DELAY_S)) {
-		say(why, why_len, "delay %g s: the recogniser takes 0 to %g s", c->delay_s,
-		    MAX_DELAY_S);
-		return -EINVAL;
-	}
-	return 0;
-}
-
 /* The model's files, named before PocketSphinx tries them: it would say
  * nothing useful (its log goes to /dev/null).  model_dir is the acoustic
  * model's folder (mdef, means ...) or, as visemed/recognise.h names
@@ -330,7 +314,7 @@ static ps_decoder_t *make_decoder(const char *dir, const char *lm)
 	return ps;
 }
 
-static int save_cmn(struct vm_recogniser *r)
+static int save_cmn(struct allphone *r)
 {
 	feat_t *f = ps_get_feat(r->ps);
 	if (!f || !f->cmn_struct)
@@ -348,7 +332,7 @@ static int save_cmn(struct vm_recogniser *r)
 	return 0;
 }
 
-static void restore_cmn(struct vm_recogniser *r)
+static void restore_cmn(struct allphone *r)
 {
 	if (!r->cmn)
 		return;
@@ -358,7 +342,7 @@ static void restore_cmn(struct vm_recogniser *r)
 	ps_get_feat(r->ps)->cmn = r->cmn_type0;
 }
 
-static int start_utt(struct vm_recogniser *r)
+static int start_utt(struct allphone *r)
 {
 	ps_start_stream(r->ps);
 	if (ps_start_utt(r->ps) < 0)
@@ -367,7 +351,7 @@ static int start_utt(struct vm_recogniser *r)
 	return 0;
 }
 
-static int end_utt(struct vm_recogniser *r)
+static int end_utt(struct allphone *r)
 {
 	if (!r->in_utt)
 		return 0;
@@ -375,8 +359,9 @@ static int end_utt(struct vm_recogniser *r)
 	return ps_end_utt(r->ps) < 0 ? -EIO : 0;
 }
 
-void vm_recogniser_free(struct vm_recogniser *r)
+static void ap_destroy(void *impl)
 {
+	struct allphone *r = impl;
 	if (!r)
 		return;
 	if (r->ps) {
@@ -400,22 +385,19 @@ void vm_recogniser_free(struct vm_recogniser *r)
 	free(r);
 }
 
-int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser **out, char *why,
-		      size_t why_len)
+static int ap_make(const struct vm_recogniser_config *c, void **out, char *why, size_t why_len)
 {
 	if (!c || !out) {
 		say(why, why_len, "no configuration or no place for the recogniser");
 		return -EINVAL;
 	}
-	int e = check(c, why, why_len);
-	if (e < 0)
-		return e;
+	int e;
 	const char *lm = c->phone_lm ? c->phone_lm : PHONE_LM;
 	char dir[4096];
 	if ((e = find_model(c->model_dir ? c->model_dir : MODEL_DIR, lm, dir, why, why_len)) < 0)
 		return e;
 
-	struct vm_recogniser *r = calloc(1, sizeof *r);
+	struct allphone *r = calloc(1, sizeof *r);
 	if (!r)
 		return -ENOMEM;
 	r->cfg = *c;
@@ -452,17 +434,19 @@ int vm_recogniser_new(const struct vm_recogniser_config *c, struct vm_recogniser
 	*out = r;
 	return 0;
 fail:
-	vm_recogniser_free(r);
+	ap_destroy(r);
 	return e;
 }
 
-double vm_recogniser_delay_s(const struct vm_recogniser *r)
+static double ap_delay_s(const void *impl)
 {
+	const struct allphone *r = impl;
 	return r ? r->cfg.delay_s : 0.0;
 }
 
-int vm_recogniser_reset(struct vm_recogniser *r)
+static int ap_reset(void *impl)
 {
+	struct allphone *r = impl;
 	if (!r)
 		return -EINVAL;
 	end_utt(r); /* its result is of the stream left behind */
@@ -482,7 +466,7 @@ int vm_recogniser_reset(struct vm_recogniser *r)
 
 /* ---- final phonemes ---- */
 
-static int queue(struct vm_recogniser *r, const char *sym, int64_t s, int64_t e, double known)
+static int queue(struct allphone *r, const char *sym, int64_t s, int64_t e, double known)
 {
 	if (r->q_head > 0 && r->q_head == r->q_n)
 		r->q_head = r->q_n = 0;
@@ -510,8 +494,9 @@ static int queue(struct vm_recogniser *r, const char *sym, int64_t s, int64_t e,
 	return 0;
 }
 
-int vm_recogniser_next(struct vm_recogniser *r, struct vm_recognised *out)
+static int ap_next(void *impl, struct vm_recognised *out)
 {
+	struct allphone *r = impl;
 	if (!r || !out || r->q_head == r->q_n)
 		return 0;
 	*out = r->q[r->q_head++];
@@ -547,7 +532,7 @@ static int append(struct seg **v, size_t *n, size_t *cap, const struct seg *g)
 /* Reads the segmentation of the running utterance into r->seg, in RATE
  * samples of the stream, after the carry of the restart; adjacent segments
  * of one symbol merged. */
-static int read_segments(struct vm_recogniser *r)
+static int read_segments(struct allphone *r)
 {
 	r->seg_n = 0;
 	for (size_t k = 0; k < r->carry_n; k++)
@@ -590,7 +575,7 @@ enum reach {
  * A segment that ends before `floor` would be final later than the delay
  * allows (the search moved its end back past where the previous block's
  * limit was): it is made to end at floor, the next one starts there. */
-static int commit(struct vm_recogniser *r, int64_t limit, int64_t floor, enum reach reach,
+static int commit(struct allphone *r, int64_t limit, int64_t floor, enum reach reach,
 		  double known)
 {
 	size_t n = r->seg_n;
@@ -618,12 +603,12 @@ static int commit(struct vm_recogniser *r, int64_t limit, int64_t floor, enum re
 	return 0;
 }
 
-static double edge_s(const struct vm_recogniser *r)
+static double edge_s(const struct allphone *r)
 {
 	return (double)r->in_total / r->cfg.sample_rate_hz;
 }
 
-static int feed(struct vm_recogniser *r, size_t upto)
+static int feed(struct allphone *r, size_t upto)
 {
 	while (r->fed < upto) {
 		size_t n = upto - r->fed < BLOCK ? upto - r->fed : BLOCK;
@@ -640,7 +625,7 @@ static int feed(struct vm_recogniser *r, size_t upto)
  * front of the new one's segmentation, to be final by the same rule as the
  * rest (the part of a segment that b cuts then joins its continuation in
  * the new utterance, if the same phone). */
-static int restart(struct vm_recogniser *r, int64_t b)
+static int restart(struct allphone *r, int64_t b)
 {
 	int e = end_utt(r);
 	if (e < 0 || (e = read_segments(r)) < 0)
@@ -678,7 +663,7 @@ static int restart(struct vm_recogniser *r, int64_t b)
  * the part of a silence that lies GUARD_S behind the decoder's edge, if
  * PAUSE_S long, is cut in its middle.  A long utterance: at the last phone
  * boundary GUARD_S behind the edge. */
-static int64_t restart_point(const struct vm_recogniser *r)
+static int64_t restart_point(const struct allphone *r)
 {
 	size_t n = r->seg_n;
 	int64_t edge = r->u0 + (int64_t)r->fed, settled = edge - (int64_t)(GUARD_S * RATE);
@@ -715,7 +700,7 @@ static int64_t restart_point(const struct vm_recogniser *r)
 }
 
 /* After each decoder block: the segmentation, and whether to restart. */
-static int decide(struct vm_recogniser *r)
+static int decide(struct allphone *r)
 {
 	int e = read_segments(r);
 	if (e < 0)
@@ -727,7 +712,7 @@ static int decide(struct vm_recogniser *r)
 /* After each input block: what is final at the audio edge.  Whatever ended
  * by the previous block's limit was final then, so the floor of the clamp
  * is that limit. */
-static int settle(struct vm_recogniser *r)
+static int settle(struct allphone *r)
 {
 	double known = edge_s(r);
 	double lim = (known - r->cfg.delay_s) * RATE;
@@ -756,7 +741,7 @@ static float dither(uint64_t i)
  * 16 to 48 kHz, +0.7 at 8 kHz, 0.5 to 1 point more phonemes unchanged; on
  * speech with 20 dB of noise nothing changes. */
 #define DITHER 8.0f
-static void take16(struct vm_recogniser *r, const float *x, size_t n)
+static void take16(struct allphone *r, const float *x, size_t n)
 {
 	for (size_t i = 0; i < n; i++) {
 		float v = x[i] * 32768.0f + DITHER * dither((uint64_t)(r->u0 + (int64_t)r->utt_n));
@@ -771,7 +756,7 @@ static void take16(struct vm_recogniser *r, const float *x, size_t n)
  * at each block: what it has not seen when the block's decisions are made
  * is lookahead lost (decoding in blocks of 320 at 22.05 kHz left 10 ms
  * behind on average and cost 7 points of phonemes unchanged at 0.15 s). */
-static int take_block(struct vm_recogniser *r, const float *x, size_t n, bool last)
+static int take_block(struct allphone *r, const float *x, size_t n, bool last)
 {
 	r->in_total += n;
 	if (!r->rs) {
@@ -787,7 +772,7 @@ static int take_block(struct vm_recogniser *r, const float *x, size_t n, bool la
 	return settle(r);
 }
 
-static int push(struct vm_recogniser *r, const float *f, const int16_t *s, size_t n)
+static int push(struct allphone *r, const float *f, const int16_t *s, size_t n)
 {
 	if (!r || (n > 0 && !f && !s))
 		return -EINVAL;
@@ -809,18 +794,19 @@ static int push(struct vm_recogniser *r, const float *f, const int16_t *s, size_
 	return 0;
 }
 
-int vm_recogniser_push_f32(struct vm_recogniser *r, const float *x, size_t n)
+static int ap_push_f32(void *impl, const float *x, size_t n)
 {
-	return push(r, x, NULL, n);
+	return push(impl, x, NULL, n);
 }
 
-int vm_recogniser_push_s16(struct vm_recogniser *r, const int16_t *x, size_t n)
+static int ap_push_s16(void *impl, const int16_t *x, size_t n)
 {
-	return push(r, NULL, x, n);
+	return push(impl, NULL, x, n);
 }
 
-int vm_recogniser_finish(struct vm_recogniser *r)
+static int ap_finish(void *impl)
 {
+	struct allphone *r = impl;
 	if (!r)
 		return -EINVAL;
 	if (r->finished)
@@ -848,3 +834,15 @@ int vm_recogniser_finish(struct vm_recogniser *r)
 		return r->err = e;
 	return 0;
 }
+
+const struct vm_recogniser_ops vm_recogniser_allphone_ops = {
+	.name = "allphone",
+	.make = ap_make,
+	.destroy = ap_destroy,
+	.reset = ap_reset,
+	.push_f32 = ap_push_f32,
+	.push_s16 = ap_push_s16,
+	.finish = ap_finish,
+	.next = ap_next,
+	.delay_s = ap_delay_s,
+};

@@ -567,11 +567,18 @@ static void test_bad_config(void **state)
 
 static void test_missing_model(void **state)
 {
-	if (!allphone()) {
-		printf("# the spectral recogniser's weights are built in\n");
-		skip();
-	}
 	struct vm_recogniser_config c;
+	if (!allphone()) { /* its weights are built in: PocketSphinx's paths are not its */
+		vm_recogniser_config_init(&c, 16000);
+		c.method = method;
+		c.model_dir = "/nonexistent/visemed-test/en-us";
+		c.phone_lm = "/nonexistent/visemed-test/phone.lm.bin";
+		struct vm_recogniser *r = NULL;
+		char why[512] = "";
+		assert_int_equal(vm_recogniser_new(&c, &r, why, sizeof why), 0);
+		vm_recogniser_free(r);
+		return;
+	}
 	vm_recogniser_config_init(&c, 16000);
 	c.method = method;
 	c.model_dir = "/nonexistent/visemed-test/en-us";

@@ -582,6 +582,20 @@ def test_bad_input():
                                  '0\n0.5\n<exists>\n1\n"IntervalTier"\n"phones"\n'
                                  '0\n0.5\n2\n0\n0.2\n"@"\n0.2\n')],
            ["cut.TextGrid", "TextGrid"])
+    # counts that no long holds (converting them was undefined behaviour):
+    # refused with the count named, not with an empty reason
+    tg_head = 'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n0.5\n<exists>\n'
+    expect(["render", wav, lines("huge-tiers.TextGrid", tg_head + "7.8e62\n")],
+           ["huge-tiers.TextGrid", "line 7", "tier count 7.8e+62"])
+    expect(["render", wav, lines("huge-intervals.TextGrid",
+                                 tg_head + '1\n"IntervalTier"\n"phones"\n0\n0.5\n7.8e62\n'
+                                 '0\n0.2\n"@"\n')],
+           ["huge-intervals.TextGrid", "interval count 7.8e+62"])
+    expect(["render", wav, lines("negative-intervals.TextGrid",
+                                 tg_head + '1\n"IntervalTier"\n"phones"\n0\n0.5\n-3\n')],
+           ["interval count -3"])
+    expect(["render", wav, lines("fraction-tiers.TextGrid", tg_head + "1.5\n")],
+           ["tier count 1.5"])
     assert not failures, "\n".join(failures)
 
 

@@ -125,6 +125,22 @@ static bool tier_wanted(const char *name)
 	return false;
 }
 
+/* A TextGrid's count (of tiers, intervals or points) as read: a whole
+ * number from 0 to MAX_COUNT, else -1 with a reason naming it.  Checked
+ * before the conversion, which is undefined for doubles out of long's
+ * range. */
+#define MAX_COUNT 100000000
+static long count_of(const struct vm_phoneme_file *s, double x, const char *what, char *why,
+		     size_t why_len)
+{
+	if (!(x >= 0 && x <= MAX_COUNT) || x != floor(x)) {
+		snprintf(why, why_len, "line %d: %s count %g is not a whole number from 0 to %d",
+			 s->line, what, x, MAX_COUNT);
+		return -1;
+	}
+	return (long)x;
+}
+
 /* Reads the header up to the first tier; returns the tier count. */
 static long textgrid_header(struct vm_phoneme_file *s, char *why, size_t why_len)
 {
@@ -143,11 +159,11 @@ static long textgrid_header(struct vm_phoneme_file *s, char *why, size_t why_len
 		snprintf(why, why_len, "line %d: malformed TextGrid header", s->line);
 		return -1;
 	}
-	return (long)x;
+	return count_of(s, x, "TextGrid tier", why, why_len);
 }
 
-/* Reads a tier's header; returns its interval count, or -2 for a point
- * tier (its points are then skipped by the caller). */
+/* Reads a tier's header; returns its count of items (intervals, or points
+ * when *points: the caller skips those), or -1 with the reason. */
 static long tier_header(struct vm_phoneme_file *s, char *name, size_t cap, bool *points, char *why,
 			size_t why_len)
 {
@@ -160,7 +176,7 @@ static long tier_header(struct vm_phoneme_file *s, char *name, size_t cap, bool 
 		return -1;
 	}
 	*points = strcmp(cls, "IntervalTier") != 0;
-	return (long)n;
+	return count_of(s, n, *points ? "TextGrid point" : "TextGrid interval", why, why_len);
 }
 
 static int skip_items(struct vm_phoneme_file *s, long n, bool points)

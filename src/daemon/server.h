@@ -42,6 +42,10 @@ void vm_server_config_init(struct vm_server_config *c);
  * reason that names the file and key. */
 int vm_server_config_load(const char *path, struct vm_server_config *c, char *why,
 			  size_t why_len);
+/* The same from JSON text (with comments) of `len` bytes; `path` names it
+ * in the reason. */
+int vm_server_config_parse(const char *text, size_t len, const char *path,
+			   struct vm_server_config *c, char *why, size_t why_len);
 
 /* Runs until SIGTERM or SIGINT.  `config_path` (may be NULL) is re-read on
  * SIGHUP, with `overrides` applied again on top (command-line options).

@@ -50,13 +50,21 @@ int vm_server_config_load(const char *path, struct vm_server_config *sc, char *w
 			  size_t why_len)
 {
 	size_t len;
-	char inner[256], *text;
+	char *text;
 	int e = vm_jsonc_read_file(path, &text, &len, why, why_len);
 	if (e < 0)
 		return e;
-	cJSON *root;
-	e = vm_jsonc_parse(text, len, &root, inner, sizeof inner);
+	e = vm_server_config_parse(text, len, path, sc, why, why_len);
 	free(text);
+	return e;
+}
+
+int vm_server_config_parse(const char *text, size_t len, const char *path,
+			   struct vm_server_config *sc, char *why, size_t why_len)
+{
+	char inner[256];
+	cJSON *root;
+	int e = vm_jsonc_parse(text, len, &root, inner, sizeof inner);
 	if (e < 0) {
 		snprintf(why, why_len, "%s: %s", path, inner);
 		return e;

@@ -265,6 +265,28 @@ static void test_encode_messages(void **state)
 	assert_true(cJSON_IsTrue(cJSON_GetObjectItem(o, "fatal")));
 	cJSON_Delete(o);
 
+	/* JSON is UTF-8: bytes of a client's text that are not well-formed
+	 * UTF-8 (stray, cut, overlong, surrogate) come out as U+FFFD, valid
+	 * characters as they are */
+	vm_encode_error(buf, sizeof buf, "unknown_type", "a\xff\xc3 \xc0\xaf \xed\xa0\x80 \xc3\xa9\xe2\x82",
+			false);
+	assert_string_equal(buf, "{\"type\":\"error\",\"code\":\"unknown_type\",\"message\":"
+				 "\"a\\ufffd\\ufffd \\ufffd\\ufffd \\ufffd\\ufffd\\ufffd \xc3\xa9\\ufffd\\ufffd\","
+				 "\"fatal\":false}");
+	/* a long message of two-byte characters is cut between characters */
+	for (size_t i = 0; i + 2 < sizeof longmsg; i += 2)
+		memcpy(longmsg + i, "\xc3\xa9", 2);
+	longmsg[sizeof longmsg - 1 - (sizeof longmsg - 1) % 2] = '\0';
+	n = vm_encode_error(buf, 512, "too_big", longmsg, true);
+	assert_true(n > 0 && n < 512);
+	o = cJSON_Parse(buf);
+	assert_non_null(o);
+	const char *cut = cJSON_GetObjectItem(o, "message")->valuestring;
+	assert_true(strlen(cut) > 200 && strlen(cut) % 2 == 0);
+	for (size_t i = 0; cut[i]; i += 2)
+		assert_memory_equal(cut + i, "\xc3\xa9", 2);
+	cJSON_Delete(o);
+
 	n = vm_encode_csv_header(buf, sizeof buf, model);
 	assert_true(n > 0 && buf[n - 1] == '\n');
 	assert_true(!strncmp(buf, "time_s,f0_hz,intensity_db,", 26));

@@ -565,6 +565,69 @@ static void test_audio_fragments_and_odd_length(void **state)
 	fake_clear(&a);
 }
 
+/* True when s is well-formed UTF-8 (no overlong form, no surrogate). */
+static bool utf8_ok(const char *str)
+{
+	const unsigned char *s = (const unsigned char *)str;
+	while (*s) {
+		int n = *s < 0x80 ? 0 : (*s & 0xe0) == 0xc0 ? 1 : (*s & 0xf0) == 0xe0 ? 2
+			: (*s & 0xf8) == 0xf0 ? 3 : -1;
+		if (n < 0)
+			return false;
+		unsigned cp = n == 0 ? *s : *s & (0x3f >> n);
+		for (int k = 1; k <= n; k++) {
+			if ((s[k] & 0xc0) != 0x80)
+				return false;
+			cp = cp << 6 | (s[k] & 0x3f);
+		}
+		static const unsigned min[] = {0, 0x80, 0x800, 0x10000};
+		if (cp < min[n] || cp > 0x10ffff || (cp >= 0xd800 && cp <= 0xdfff))
+			return false;
+		s += n + 1;
+	}
+	return true;
+}
+
+/* The message of error i of f, decoded (static). */
+static const char *error_message(const struct fake *f, int i)
+{
+	static char msg[600];
+	cJSON *o = cJSON_Parse(f->msgs[i]);
+	assert_non_null(o);
+	assert_true(utf8_ok(f->msgs[i]));
+	snprintf(msg, sizeof msg, "%s", cJSON_GetObjectItem(o, "message")->valuestring);
+	cJSON_Delete(o);
+	return msg;
+}
+
+/* Found by fuzzing (tests/fuzz): text that the session quotes back in an
+ * error, from a client's invalid UTF-8 or cut inside a character, must not
+ * make the message invalid UTF-8 (JSON is UTF-8; browsers close the
+ * connection on such a text frame). */
+static void test_error_messages_are_utf8(void **state)
+{
+	struct vm_session *s = session(4);
+	struct fake a = {0};
+	vm_session_attach(s, &a, 1);
+	text(s, &a, "{\"type\":\"sta\xa4t\"}", 1);
+	assert_int_equal(a.n, 1);
+	assert_string_equal(error_message(&a, 0), "unknown message type 'sta\xef\xbf\xbdt'");
+	fake_clear(&a);
+	text(s, &a, "{\"type\":\"start\",\"sample_rate\":16000,\"encoding\":\"s16le\","
+		    "\"pacing\":\"asap\"}", 1);
+	fake_clear(&a);
+	/* "x" and 20 two-byte letters: the session quotes 32 bytes of it */
+	text(s, &a, "{\"type\":\"phonemes\",\"items\":[{\"p\":\"x\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9"
+		    "\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9"
+		    "\xc3\xa9\xc3\xa9\xc3\xa9\xc3\xa9\",\"start\":0.2,\"end\":0.3}]}", 1);
+	expect_error(&a, "unknown_phoneme");
+	const char *m = error_message(&a, 0);
+	assert_non_null(strstr(m, "x\xc3\xa9\xc3\xa9"));
+	assert_non_null(strstr(m, "\xc3\xa9\xef\xbf\xbd'")); /* the cut half, replaced */
+	fake_clear(&a);
+	vm_session_free(s);
+}
+
 static void test_phoneme_errors_keep_the_good(void **state)
 {
 	struct vm_session *s = session(4);
@@ -746,6 +809,7 @@ int main(void)
 		cmocka_unit_test(test_realtime_skips_missed_ticks),
 		cmocka_unit_test(test_audio_fragments_and_odd_length),
 		cmocka_unit_test(test_phoneme_errors_keep_the_good),
+		cmocka_unit_test(test_error_messages_are_utf8),
 		cmocka_unit_test(test_late_phoneme),
 		cmocka_unit_test(test_many_refused_items_counted_once),
 		cmocka_unit_test(test_producer_leaves_and_idle),

@@ -60,7 +60,9 @@ int vm_encode_ended(char *buf, size_t cap, uint64_t frames, double duration_s,
 		    const char *reason);
 
 /* {"type":"error","code":C,"message":M,"fatal":F}: the message escaped and
- * cut to fit. */
+ * cut to fit (between characters).  Every string these functions write is
+ * valid UTF-8: a byte of the text that is not part of a well-formed UTF-8
+ * character (a client's, or one cut short by the caller) becomes U+FFFD. */
 int vm_encode_error(char *buf, size_t cap, const char *code, const char *message, bool fatal);
 
 #ifdef __cplusplus

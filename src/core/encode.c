@@ -131,25 +131,63 @@ int vm_encode_frame_csv(char *buf, size_t cap, const struct vm_frame_out *f, int
 	return finish(&o, buf);
 }
 
+/* Length of the well-formed UTF-8 sequence at p (RFC 3629: no overlong
+ * form, no surrogate, nothing above U+10FFFF), or 0 when p does not start
+ * one.  p is NUL-terminated, and NUL is never a continuation byte. */
+static size_t utf8_len(const unsigned char *p)
+{
+	unsigned c = p[0];
+	size_t n;
+	uint32_t cp, min;
+	if (c < 0x80)
+		return 1;
+	if ((c & 0xe0) == 0xc0)
+		n = 2, cp = c & 0x1f, min = 0x80;
+	else if ((c & 0xf0) == 0xe0)
+		n = 3, cp = c & 0x0f, min = 0x800;
+	else if ((c & 0xf8) == 0xf0)
+		n = 4, cp = c & 0x07, min = 0x10000;
+	else
+		return 0;
+	for (size_t k = 1; k < n; k++) {
+		if ((p[k] & 0xc0) != 0x80)
+			return 0;
+		cp = cp << 6 | (p[k] & 0x3f);
+	}
+	if (cp < min || cp > 0x10ffff || (cp >= 0xd800 && cp <= 0xdfff))
+		return 0;
+	return n;
+}
+
 /* A JSON string's contents: quotes, backslashes and control characters
- * escaped; cut (at a whole escape) where the buffer ends, or once `limit`
- * bytes are written. */
+ * escaped, and every byte that is not part of well-formed UTF-8 written as
+ * U+FFFD (the text comes from clients and files: JSON must be UTF-8, and a
+ * message cut short by a caller may end inside a character); cut (at a
+ * whole character or escape) where the buffer ends, or once `limit` bytes
+ * are written. */
 static void put_escaped_max(struct out *o, const char *s, size_t limit)
 {
 	const char *start = o->p;
-	for (const unsigned char *p = (const unsigned char *)s;
-	     *p && !o->overflow && (size_t)(o->p - start) < limit; p++) {
+	const unsigned char *p = (const unsigned char *)s;
+	while (*p && !o->overflow && (size_t)(o->p - start) < limit) {
 		char e[8];
-		int n = 0;
-		if (*p == '"' || *p == '\\') {
-			e[n++] = '\\';
-			e[n++] = (char)*p;
-		} else if (*p < 0x20) {
-			n = snprintf(e, sizeof e, "\\u%04x", *p);
-		} else {
-			e[n++] = (char)*p;
+		size_t n = utf8_len(p);
+		if (n == 0) {
+			PUT(o, "\\ufffd");
+			p++;
+			continue;
 		}
-		put_str(o, e, (size_t)n);
+		if (*p == '"' || *p == '\\') {
+			e[0] = '\\';
+			e[1] = (char)*p;
+			put_str(o, e, 2);
+		} else if (*p < 0x20) {
+			int k = snprintf(e, sizeof e, "\\u%04x", *p);
+			put_str(o, e, (size_t)k);
+		} else {
+			put_str(o, (const char *)p, n);
+		}
+		p += n;
 	}
 }
 

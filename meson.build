@@ -36,11 +36,29 @@ pocketsphinx_dep = dependency('pocketsphinx', required: get_option('recognise'))
 soxr_dep = dependency('soxr', required: get_option('recognise'))
 python = find_program('/usr/bin/python3', 'python3')
 
+# -Dfuzz=true: every object instrumented for libFuzzer's coverage, and the
+# float-to-integer overflows that UBSan leaves out by default caught too;
+# tests/fuzz links the harnesses (scripts/fuzz sets this build up).
+if get_option('fuzz')
+  if cc.get_id() != 'clang'
+    error('-Dfuzz=true needs clang: CC=clang meson setup ... (scripts/fuzz does it)')
+  endif
+  if not get_option('b_sanitize').contains('address')
+    error('-Dfuzz=true needs -Db_sanitize=address,undefined -Db_lundef=false (scripts/fuzz)')
+  endif
+  add_project_arguments('-fsanitize=fuzzer-no-link', '-fsanitize=float-cast-overflow',
+    '-fno-sanitize-recover=all', language: 'c')
+  add_project_link_arguments('-fsanitize=float-cast-overflow', language: 'c')
+endif
+
 # each layer sets its own include path (src/meson.build)
 
 subdir('src')
 subdir('systemd')
 subdir('tests')
+if get_option('fuzz')
+  subdir('tests/fuzz')
+endif
 subdir('bench')
 
 install_data('config/visemed.json', 'config/model.json',

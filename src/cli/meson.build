@@ -1,7 +1,8 @@
 # The visemed program: subcommands, and the front ends they share (WAV
 # files, phoneme files, TTS, the offline renderer).
-cli_sources = files('main.c', 'cli.c', 'wav.c', 'phoneme_file.c', 'render.c',
-  'cmd_analyse.c', 'cmd_render.c', 'cmd_align.c')
+phoneme_file_c = files('phoneme_file.c') # also in tests/fuzz, as the program's object
+cli_sources = files('main.c', 'cli.c', 'wav.c', 'render.c',
+  'cmd_analyse.c', 'cmd_render.c', 'cmd_align.c') + phoneme_file_c
 cli_deps = [core_dep, sndfile_dep, cjson_dep]
 cli_args = []
 if espeak_dep.found()

@@ -12,6 +12,7 @@
  *   coart.h      co-articulation envelopes and how they combine
  *   scheduler.h  the incremental scheduler with lookahead
  *   encode.h     frames and messages as JSON and CSV
+ *   retarget.h   output sets: the visemes as a rig's names (ARKit, VRM ...)
  *   pipeline.h   all of the above for one voice
  *
  * The error convention, for every function of these headers:
@@ -39,6 +40,7 @@
 #include "visemed/model.h"
 #include "visemed/phoneme.h"
 #include "visemed/pipeline.h"
+#include "visemed/retarget.h"
 #include "visemed/scheduler.h"
 #include "visemed/weights.h"
 

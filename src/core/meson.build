@@ -68,6 +68,7 @@ install_headers(
   '../../include/visemed/phoneme.h',
   '../../include/visemed/pipeline.h',
   '../../include/visemed/recognise.h',
+  '../../include/visemed/retarget.h',
   '../../include/visemed/scheduler.h',
   '../../include/visemed/weights.h',
   subdir: 'visemed')

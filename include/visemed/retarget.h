@@ -81,6 +81,10 @@ const char *vm_retarget_set_name(const struct vm_retarget *r);
  * stream then needs a vm_retarget_state. */
 bool vm_retarget_has_state(const struct vm_retarget *r);
 
+/* True for the set "targets": "visemes" (the shipped `visemes`): out[] is
+ * the model's weights unchanged, so a caller may use them as they are. */
+bool vm_retarget_identity(const struct vm_retarget *r);
+
 /* True for a one-hot set: out[] is 1 at one target and 0 elsewhere, and
  * vm_retarget_shape() says which. */
 bool vm_retarget_one_hot(const struct vm_retarget *r);

@@ -7,6 +7,18 @@ default_model_c = custom_target('default-model',
   output: 'default_model.c',
   command: [python, files('../../scripts/embed.py'), 'vm_default_model_json', '@INPUT@', '@OUTPUT@'])
 
+# The shipped output sets (config/outputs/NAME.json), compiled in so that a
+# name works without installation; installed too, as examples to copy.
+output_sets = ['visemes', 'oculus', 'arkit', 'vrm', 'vrm0', 'live2d', 'rhubarb']
+output_sets_c = []
+foreach o : output_sets
+  output_sets_c += custom_target('output-' + o,
+    input: files('../../config/outputs/' + o + '.json'),
+    output: 'output_' + o + '.c',
+    command: [python, files('../../scripts/embed.py'), 'vm_output_' + o + '_json', '@INPUT@', '@OUTPUT@'])
+  install_data('../../config/outputs/' + o + '.json', install_dir: get_option('sysconfdir') / 'visemed' / 'outputs')
+endforeach
+
 core_sources = files(
   'analyser.c',    # audio -> pitch/intensity track (facade)
   'pitch.c',       #   Boersma autocorrelation + fixed-lag path finder
@@ -20,6 +32,7 @@ core_sources = files(
   'coart.c',       # co-articulation envelopes and frame combination
   'scheduler.c',   # incremental scheduler with lookahead
   'encode.c',      # frames and messages as protocol JSON / CSV
+  'retarget.c',    # output sets: visemes -> a rig's names (ARKit, VRM ...)
   'pipeline.c',    # analyser + scheduler + encoder, as render and sessions run them
   'version.c',
   'recognise.c',   # the recogniser's settings (its back end below)
@@ -47,7 +60,7 @@ else
   core_sources += files('align_none.c')
 endif
 
-libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
+libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c, output_sets_c,
   include_directories: [public_inc, util_inc],
   dependencies: core_deps,
   c_args: '-DVM_VERSION="@0@"'.format(meson.project_version()),

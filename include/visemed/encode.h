@@ -37,6 +37,10 @@ int vm_encode_frame_csv(char *buf, size_t cap, const struct vm_frame_out *f, int
 /* The CSV header: time_s,f0_hz,intensity_db, then the model's viseme names. */
 int vm_encode_csv_header(char *buf, size_t cap, const struct vm_model *m);
 
+/* The same with an output set's target names (visemed/retarget.h). */
+struct vm_retarget;
+int vm_encode_csv_header_output(char *buf, size_t cap, const struct vm_retarget *r);
+
 /* Room a frame message or CSV row of n weights needs at most. */
 size_t vm_encode_frame_max(int n_weights);
 
@@ -45,6 +49,9 @@ size_t vm_encode_frame_max(int n_weights);
  * has no session, pacing or sample rate to tell. */
 struct vm_ready_info {
 	const struct vm_model *model; /* "names": its visemes, in order */
+	/* Optional: the output set (visemed/retarget.h) whose names the frames
+	 * carry instead, told as "output" unless it is the default set. */
+	const struct vm_retarget *output;
 	double fps;
 	double lookahead_s;
 	const char *session;   /* optional */

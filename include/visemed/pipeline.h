@@ -119,6 +119,13 @@ int vm_pipeline_frame_csv(struct vm_pipeline *p, uint64_t k, const char **text,
 int vm_pipeline_ready_json(const struct vm_pipeline *p, const char *session, const char *pacing,
 			   char *buf, size_t cap);
 
+/* The same for frames retargeted to an output set (visemed/retarget.h):
+ * its names, and its name as "output" (NULL: the model's visemes). */
+struct vm_retarget;
+int vm_pipeline_ready_json_output(const struct vm_pipeline *p, const char *session,
+				  const char *pacing, const struct vm_retarget *output, char *buf,
+				  size_t cap);
+
 /* The settings of the current utterance, and its parts (borrowed: valid
  * until the next restart or free). */
 const struct vm_pipeline_config *vm_pipeline_config(const struct vm_pipeline *p);

@@ -8,6 +8,7 @@
 #include "cli.h"
 #include "render.h"
 #include "visemed/pipeline.h"
+#include "visemed/retarget.h"
 
 static const char usage[] =
 	"usage: visemed render [OPTIONS] AUDIO.wav [PHONEMES]\n"
@@ -29,7 +30,12 @@ static const char usage[] =
 	"  --voice V         auto (default: learnt from the audio), male, female\n"
 	"  --lookahead MS    how far ahead of a frame it may look (default 120)\n"
 	"  --fps N           frames per second (default 60)\n"
-	"  --format F        csv (default) or json (the protocol's messages, one per line)\n"
+	"  --format F        csv (default), json (the protocol's messages, one per\n"
+	"                    line) or cues (Rhubarb's {\"mouthCues\": [...]}, for a\n"
+	"                    one-hot set: --output-set rhubarb)\n"
+	"  --output-set SET  the names the frames carry: visemes (default), oculus,\n"
+	"                    arkit, vrm, vrm0, live2d, rhubarb, or a set's JSON file\n"
+	"                    (docs/OUTPUTS.md)\n"
 	"  --clip-stats S    running (default, as live) or whole (the paper's\n"
 	"                    whole-file statistics; offline only)\n"
 	"  --text T          the transcript of the audio: its words' phonemes are\n"
@@ -116,6 +122,7 @@ int vm_cmd_render(int argc, char **argv)
 	static const struct option opts[] = {
 		VM_CLI_COMMON_OPTIONS,
 		{"format", required_argument, NULL, 'f'},
+		{"output-set", required_argument, NULL, 'S'},
 		{"text", required_argument, NULL, 't'},
 		{"text-file", required_argument, NULL, 'T'},
 		{"clip-stats", required_argument, NULL, 'c'},
@@ -126,7 +133,7 @@ int vm_cmd_render(int argc, char **argv)
 	};
 	struct vm_cli_common common = VM_CLI_COMMON_INIT;
 	const char *output = NULL, *format = "csv", *stats = "running", *text = NULL,
-		   *text_file = NULL;
+		   *text_file = NULL, *set_name = NULL;
 	bool quiet = false;
 	int c;
 	optind = 1;
@@ -139,6 +146,9 @@ int vm_cmd_render(int argc, char **argv)
 		switch (c) {
 		case 'f':
 			format = optarg;
+			break;
+		case 'S':
+			set_name = optarg;
 			break;
 		case 'c':
 			stats = optarg;
@@ -172,8 +182,8 @@ int vm_cmd_render(int argc, char **argv)
 		return 2;
 	}
 
-	if (strcmp(format, "csv") && strcmp(format, "json")) {
-		vm_cli_error("render", "--format: want csv or json, not '%s'", format);
+	if (strcmp(format, "csv") && strcmp(format, "json") && strcmp(format, "cues")) {
+		vm_cli_error("render", "--format: want csv, json or cues, not '%s'", format);
 		return 2;
 	}
 	if (strcmp(stats, "running") && strcmp(stats, "whole")) {
@@ -188,9 +198,28 @@ int vm_cmd_render(int argc, char **argv)
 		free(transcript);
 		return 1;
 	}
+	struct vm_retarget *set = NULL;
+	char why[512];
+	if (set_name && vm_retarget_load(set_name, m, &set, why, sizeof why) < 0) {
+		vm_cli_error("render", "--output-set: %s", why);
+		vm_model_unref(m);
+		free(transcript);
+		return 2;
+	}
+	if (!strcmp(format, "cues") && !(set && vm_retarget_one_hot(set))) {
+		vm_cli_error("render", "--format cues: want a one-hot output set (--output-set "
+				       "rhubarb)");
+		vm_retarget_free(set);
+		vm_model_unref(m);
+		free(transcript);
+		return 2;
+	}
 	struct vm_render_opts o;
 	vm_render_opts_init(&o, m, "render");
-	o.format = strcmp(format, "json") ? VM_RENDER_CSV : VM_RENDER_JSON;
+	o.output = set;
+	o.format = !strcmp(format, "json")   ? VM_RENDER_JSON
+		   : !strcmp(format, "cues") ? VM_RENDER_CUES
+					     : VM_RENDER_CSV;
 	o.whole_clip_stats = !strcmp(stats, "whole");
 	if (quiet)
 		o.warnings = NULL;
@@ -198,6 +227,7 @@ int vm_cmd_render(int argc, char **argv)
 	if (!phonemes && !transcript)
 		o.lookahead_s = VM_PIPELINE_RECOGNISE_LOOKAHEAD_S;
 	if (vm_cli_common_apply("render", &common, m, &o) < 0) {
+		vm_retarget_free(set);
 		vm_model_unref(m);
 		free(transcript);
 		return 2;
@@ -205,11 +235,11 @@ int vm_cmd_render(int argc, char **argv)
 	FILE *out = stdout;
 	if (output && !(out = fopen(output, "w"))) {
 		vm_cli_error("render", "%s: cannot write: %s", output, strerror(errno));
+		vm_retarget_free(set);
 		vm_model_unref(m);
 		free(transcript);
 		return 1;
 	}
-	char why[512];
 	int rc = 0;
 	if (vm_render(&o, argv[optind], phonemes, out, why, sizeof why) < 0) {
 		vm_cli_error("render", "%s", why);
@@ -219,6 +249,7 @@ int vm_cmd_render(int argc, char **argv)
 		vm_cli_error("render", "%s: write failed", output);
 		rc = 1;
 	}
+	vm_retarget_free(set);
 	vm_model_unref(m);
 	free(transcript);
 	return rc;

@@ -14,6 +14,7 @@
 
 #include "phoneme_file.h"
 #include "render.h"
+#include "visemed/retarget.h"
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
 
@@ -366,19 +367,75 @@ static void feed_phonemes(struct render *r, double t_s)
 	}
 }
 
-static int write_frames(struct render *r, FILE *out)
+/* Rhubarb's cues: one per run of frames showing the same shape, from the
+ * first frame's time to the next run's. */
+struct cues {
+	int shape; /* of the open run, -1 before the first frame */
+	uint64_t start_k;
+	int n;
+};
+
+static void cue_close(const struct render *r, struct cues *c, uint64_t end_k, FILE *out)
+{
+	if (c->shape < 0)
+		return;
+	double fps = r->o->fps;
+	double end_s = (double)end_k / fps;
+	if (end_s > r->duration_s)
+		end_s = r->duration_s;
+	fprintf(out, "%s\n    {\"start\": %.6f, \"end\": %.6f, \"value\": \"%s\"}",
+		c->n ? "," : "", (double)c->start_k / fps, end_s, vm_retarget_name(r->o->output, c->shape));
+	c->n++;
+}
+
+static void json_string(FILE *out, const char *s)
+{
+	fputc('"', out);
+	for (; *s; s++) {
+		if (*s == '"' || *s == '\\')
+			fprintf(out, "\\%c", *s);
+		else if ((unsigned char)*s < 0x20)
+			fprintf(out, "\\u%04x", (unsigned char)*s);
+		else
+			fputc(*s, out);
+	}
+	fputc('"', out);
+}
+
+static int write_frames(struct render *r, FILE *out, const char *wav_path)
 {
 	const struct vm_render_opts *o = r->o;
-	bool json = o->format == VM_RENDER_JSON;
-	char head[1024];
-	int len = json ? vm_pipeline_ready_json(r->p, NULL, NULL, head, sizeof head)
-		       : vm_encode_csv_header(head, sizeof head, vm_pipeline_model(r->p));
-	if (len < 0)
-		return fail(r, len, "internal error: header too long");
-	fputs(head, out);
-	if (json)
-		fputc('\n', out);
-	for (uint64_t k = 0;; k++) {
+	const struct vm_retarget *set = o->output;
+	bool json = o->format == VM_RENDER_JSON, cues = o->format == VM_RENDER_CUES;
+	/* the model's visemes as they are: the pipeline's own text */
+	bool retarget = set && !vm_retarget_identity(set);
+	struct vm_retarget_state *state = NULL;
+	float values[VM_RETARGET_MAX_TARGETS];
+	char head[4096], line[4096];
+	int len = 0;
+	if (cues && !(set && vm_retarget_one_hot(set)))
+		return fail(r, -EINVAL, "--format cues: want a one-hot output set (--output-set rhubarb)");
+	if (set && vm_retarget_has_state(set) && vm_retarget_state_new(set, o->fps, &state) < 0)
+		return fail(r, -ENOMEM, "out of memory");
+	if (cues) {
+		fputs("{\n  \"metadata\": {\"soundFile\": ", out);
+		json_string(out, o->sound_file ? o->sound_file : wav_path);
+		fprintf(out, ", \"duration\": %.6f},\n  \"mouthCues\": [", r->duration_s);
+	} else {
+		len = json ? vm_pipeline_ready_json_output(r->p, NULL, NULL, set, head, sizeof head)
+		      : set ? vm_encode_csv_header_output(head, sizeof head, set)
+			    : vm_encode_csv_header(head, sizeof head, vm_pipeline_model(r->p));
+		if (len < 0) {
+			vm_retarget_state_free(state);
+			return fail(r, len, "internal error: header too long");
+		}
+		fputs(head, out);
+		if (json)
+			fputc('\n', out);
+	}
+	struct cues cue = {.shape = -1};
+	uint64_t k;
+	for (k = 0;; k++) {
 		double t = (double)k / o->fps;
 		if (t >= r->duration_s)
 			break;
@@ -388,15 +445,40 @@ static int write_frames(struct render *r, FILE *out)
 		else if (r->aligned)
 			feed_aligned(r, t + o->lookahead_s);
 		const char *text;
-		len = json ? vm_pipeline_frame_json(r->p, k, &text, NULL)
-			   : vm_pipeline_frame_csv(r->p, k, &text, NULL);
-		if (len < 0)
+		const struct vm_frame_out *f = NULL;
+		len = json || cues ? vm_pipeline_frame_json(r->p, k, &text, &f)
+				   : vm_pipeline_frame_csv(r->p, k, &text, &f);
+		if (len >= 0 && retarget) {
+			vm_retarget_apply(set, state, f->weights, values);
+			struct vm_frame_out g = *f;
+			g.weights = values;
+			int n = vm_retarget_count(set);
+			len = json ? vm_encode_frame_json(line, sizeof line, k, &g, n, true)
+			      : cues ? 0 : vm_encode_frame_csv(line, sizeof line, &g, n);
+			text = line;
+		}
+		if (len < 0) {
+			vm_retarget_state_free(state);
 			return fail(r, len, "internal error: frame too long");
+		}
+		if (cues) {
+			int shape = vm_retarget_shape(state);
+			if (shape != cue.shape) {
+				cue_close(r, &cue, k, out);
+				cue.shape = shape;
+				cue.start_k = k;
+			}
+			continue;
+		}
 		fputs(text, out);
 		if (json)
 			fputc('\n', out);
 	}
-	if (json) {
+	vm_retarget_state_free(state);
+	if (cues) {
+		cue_close(r, &cue, k, out);
+		fputs("\n  ]\n}\n", out);
+	} else if (json) {
 		len = vm_encode_ended(head, sizeof head, 0, 0.0, NULL);
 		fputs(head, out);
 		fputc('\n', out);
@@ -422,7 +504,7 @@ int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *
 	else if ((e = open_inputs(r, wav_path)) == 0 &&
 		 (!o->text || (e = align_text(r, wav_path)) == 0) &&
 		 (e = make_pipeline(r, wav_path)) == 0)
-		e = write_frames(r, out);
+		e = write_frames(r, out, wav_path);
 	free(r->aligned);
 	vm_pipeline_free(r->p);
 	vm_phoneme_file_close(r->src);

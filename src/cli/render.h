@@ -14,7 +14,11 @@
 #include "visemed/phoneme.h"
 #include "wav.h"
 
-enum vm_render_format { VM_RENDER_CSV, VM_RENDER_JSON };
+/* cues: Rhubarb Lip Sync's JSON {"mouthCues": [{"start", "end", "value"}]},
+ * for a one-hot output set only. */
+enum vm_render_format { VM_RENDER_CSV, VM_RENDER_JSON, VM_RENDER_CUES };
+
+struct vm_retarget;
 
 struct vm_render_opts {
 	struct vm_model *model; /* borrowed: referenced while rendering */
@@ -30,6 +34,11 @@ struct vm_render_opts {
 	/* A transcript to align to the audio (visemed/align.h) instead of a
 	 * phoneme file; NULL: none. */
 	const char *text;
+	/* The output set the frames are retargeted to (visemed/retarget.h;
+	 * borrowed, loaded against `model`); NULL: the model's visemes. */
+	const struct vm_retarget *output;
+	/* Named in the cues' metadata ("soundFile"); NULL: the WAV's path. */
+	const char *sound_file;
 };
 
 /* Fills defaults from the model; warnings to stderr. */

@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "visemed/encode.h"
+#include "visemed/retarget.h"
 
 size_t vm_encode_frame_max(int n_weights)
 {
@@ -215,6 +216,19 @@ int vm_encode_csv_header(char *buf, size_t cap, const struct vm_model *m)
 	return finish(&o, buf);
 }
 
+int vm_encode_csv_header_output(char *buf, size_t cap, const struct vm_retarget *r)
+{
+	struct out o = {.p = buf, .end = buf + cap};
+	PUT(&o, "time_s,f0_hz,intensity_db");
+	for (int i = 0; i < vm_retarget_count(r); i++) {
+		const char *name = vm_retarget_name(r, i);
+		PUT(&o, ",");
+		put_str(&o, name, strlen(name));
+	}
+	PUT(&o, "\n");
+	return finish(&o, buf);
+}
+
 int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r)
 {
 	struct out o = {.p = buf, .end = buf + cap};
@@ -224,12 +238,22 @@ int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r)
 		put_escaped(&o, r->session);
 		PUT(&o, "\",");
 	}
+	/* the default set says nothing more than the model's names */
+	const struct vm_retarget *out = r->output;
+	if (out && !strcmp(vm_retarget_set_name(out), VM_RETARGET_DEFAULT))
+		out = NULL;
+	if (out) {
+		PUT(&o, "\"output\":\"");
+		put_escaped(&o, vm_retarget_set_name(out));
+		PUT(&o, "\",");
+	}
 	PUT(&o, "\"names\":[");
-	for (int v = 0; v < r->model->n_visemes; v++) {
+	int n = out ? vm_retarget_count(out) : r->model->n_visemes;
+	for (int v = 0; v < n; v++) {
 		if (v)
 			PUT(&o, ",");
 		PUT(&o, "\"");
-		put_escaped(&o, r->model->visemes[v].name);
+		put_escaped(&o, out ? vm_retarget_name(out, v) : r->model->visemes[v].name);
 		PUT(&o, "\"");
 	}
 	put_fmt(&o, "],\"fps\":%g,\"lookahead_ms\":%g", r->fps, r->lookahead_s * 1e3);

@@ -362,8 +362,16 @@ int vm_pipeline_frame_csv(struct vm_pipeline *p, uint64_t k, const char **text,
 int vm_pipeline_ready_json(const struct vm_pipeline *p, const char *session, const char *pacing,
 			   char *buf, size_t cap)
 {
+	return vm_pipeline_ready_json_output(p, session, pacing, NULL, buf, cap);
+}
+
+int vm_pipeline_ready_json_output(const struct vm_pipeline *p, const char *session,
+				  const char *pacing, const struct vm_retarget *output, char *buf,
+				  size_t cap)
+{
 	struct vm_ready_info r = {
 		.model = p->cfg.model,
+		.output = output,
 		.fps = p->cfg.fps,
 		.lookahead_s = p->cfg.lookahead_s,
 		.session = session,

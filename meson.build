@@ -28,6 +28,7 @@ portaudio_dep = dependency('portaudio-2.0', required: get_option('portaudio'))
 systemd_dep = dependency('libsystemd', required: get_option('systemd'))
 libev_dep = cc.find_library('ev', has_headers: ['ev.h'], required: get_option('libev'))
 uring_dep = dependency('liburing', required: get_option('io_uring'))
+liblo_dep = dependency('liblo', required: get_option('vmc'))
 # The phone recogniser (include/visemed/recognise.h): PocketSphinx's allphone
 # search; without it recognise_none.c, whose constructor says what to install.
 # libsoxr resamples whole files for the forced aligner; the recogniser

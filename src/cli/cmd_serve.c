@@ -23,13 +23,45 @@ static const char usage[] =
 	"  --model FILE        the model (default: built in)\n"
 	"  --capture[=DEVICE]  also capture from a PortAudio input into session\n"
 	"                      'mic' (DEVICE: a name from visemed devices)\n"
+	"  --vmc [HOST:]PORT   send the capture session's frames over the VMC\n"
+	"                      protocol (OSC/UDP, set vrm0) to HOST (default\n"
+	"                      127.0.0.1): VSeeFace, VNyan, Warudo listen on 39539\n"
 	"  -h, --help          this text\n";
 
 struct overrides {
 	const char *address, *model, *port_file, *capture_device;
 	int port; /* -1: not given */
 	bool capture;
+	char vmc_host[256];
+	int vmc_port; /* 0: no --vmc */
 };
+
+/* --vmc [HOST:]PORT, HOST a name, an IPv4 address or a [bracketed] IPv6
+ * one.  0, or -1 after saying what is wrong. */
+static int parse_vmc(const char *arg, struct overrides *o)
+{
+	const char *colon = strrchr(arg, ':'), *port = colon ? colon + 1 : arg;
+	snprintf(o->vmc_host, sizeof o->vmc_host, "127.0.0.1");
+	if (colon) {
+		const char *h = arg;
+		size_t n = (size_t)(colon - arg);
+		if (n >= 2 && h[0] == '[' && h[n - 1] == ']')
+			h++, n -= 2;
+		if (n == 0 || n >= sizeof o->vmc_host) {
+			vm_cli_error("serve", "--vmc %s: want [HOST:]PORT, e.g. --vmc 39539", arg);
+			return -1;
+		}
+		snprintf(o->vmc_host, sizeof o->vmc_host, "%.*s", (int)n, h);
+	}
+	if (vm_cli_int("serve", "--vmc", port, &o->vmc_port) < 0)
+		return -1;
+	if (o->vmc_port < 1 || o->vmc_port > 65535) {
+		vm_cli_error("serve", "--vmc %s: the port must be 1-65535 (VMC receivers listen on "
+				      "39539)", arg);
+		return -1;
+	}
+	return 0;
+}
 
 static void apply(struct vm_server_config *c, void *arg)
 {
@@ -48,6 +80,15 @@ static void apply(struct vm_server_config *c, void *arg)
 			snprintf(c->capture.device, sizeof c->capture.device, "%s",
 				 o->capture_device);
 	}
+	if (o->vmc_port && c->n_sinks < VM_SINK_MAX) {
+		struct vm_sink_config *k = &c->sinks[c->n_sinks++];
+		memset(k, 0, sizeof *k);
+		k->type = VM_SINK_VMC;
+		snprintf(k->session, sizeof k->session, "%s", c->capture.session);
+		snprintf(k->address, sizeof k->address, "%s", o->vmc_host);
+		k->port = o->vmc_port;
+		snprintf(k->output, sizeof k->output, "vrm0");
+	}
 }
 
 int vm_cmd_serve(int argc, char **argv)
@@ -59,6 +100,7 @@ int vm_cmd_serve(int argc, char **argv)
 		{"port-file", required_argument, NULL, 'P'},
 		{"model", required_argument, NULL, 'm'},
 		{"capture", optional_argument, NULL, 'C'},
+		{"vmc", required_argument, NULL, 'V'},
 		{"help", no_argument, NULL, 'h'},
 		{NULL, 0, NULL, 0},
 	};
@@ -90,6 +132,10 @@ int vm_cmd_serve(int argc, char **argv)
 		case 'C':
 			o.capture = true;
 			o.capture_device = optarg;
+			break;
+		case 'V':
+			if (parse_vmc(optarg, &o) < 0)
+				return 2;
 			break;
 		case 'h':
 			return vm_cli_usage(usage, true);

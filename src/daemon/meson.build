@@ -8,6 +8,7 @@
 #   sendq.h    sendq_uring.c (liburing) or sendq_none.c
 #   sockstat.h sockstat_linux.c or sockstat_none.c
 #   capture.h  capture.c (PortAudio) or capture_none.c
+#   sink.h     sink_vmc.c (liblo) or sink_vmc_none.c; sink_vtubestudio.c
 #   notify.c   sd_notify with libsystemd, else nothing
 #   auth.c     tokens, roles and Origins; tls.c checks certificates with
 #              OpenSSL, which libwebsockets' TLS is built on (LWS_WITH_TLS)
@@ -17,7 +18,7 @@ daemon_inc = include_directories('.')
 if lws_dep.found()
   linux = host_machine.system() == 'linux' and not get_option('portable')
   daemon_sources = files('server.c', 'server_config.c', 'auth.c', 'tls.c', 'watch.c', 'loop.c',
-    'loop_poll.c', 'notify.c')
+    'loop_poll.c', 'notify.c', 'sink.c', 'sink_vtubestudio.c')
   daemon_args = ['-DVM_HAVE_DAEMON=1']
   daemon_deps = [session_dep, lws_dep, dependency('openssl'), cjson_dep]
   if linux
@@ -42,6 +43,12 @@ if lws_dep.found()
     daemon_deps += uring_dep
   else
     daemon_sources += files('sendq_none.c')
+  endif
+  if liblo_dep.found()
+    daemon_sources += files('sink_vmc.c')
+    daemon_deps += liblo_dep
+  else
+    daemon_sources += files('sink_vmc_none.c')
   endif
   if systemd_dep.found()
     daemon_args += '-DVM_HAVE_SYSTEMD=1'

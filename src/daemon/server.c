@@ -12,7 +12,9 @@
  * short queue of control messages, all preallocated when it connects; a
  * consumer that takes nothing for client_max_lag_s is closed.  The tick's
  * frames go straight to their sockets, many per system call on io_uring
- * (sendq.h) when the kernel allows it.
+ * (sendq.h) when the kernel allows it.  Sinks (sink.h: VMC, VTube Studio)
+ * get each frame of the session they follow from the session's frame hook,
+ * in the same tick.
  */
 #include <errno.h>
 #include <math.h>
@@ -32,6 +34,8 @@
 #include "server.h"
 #include "session.h"
 #include "signals.h"
+#include "sink.h"
+#include "sink_vtubestudio.h"
 #include "sockstat.h"
 #include "tls.h"
 #include "visemed/encode.h"
@@ -112,6 +116,9 @@ struct server {
 	bool capture_was_up;
 	float *capture_buf;
 	uint64_t next_principal; /* of connections without a token */
+	struct vm_sink *sinks[VM_SINK_MAX];
+	size_t n_sinks;
+	char state_dir[1024];
 };
 
 static struct server srv;
@@ -272,6 +279,8 @@ static void conn_pause(void *p, bool paused)
 
 static int admit_start(void *conn, const struct vm_session *self,
 		       const struct vm_session_claim *claim, char *why, size_t why_len);
+static void session_frame(const struct vm_session *s, const struct vm_model *m, uint64_t k,
+			  const float *weights);
 
 static const struct vm_session_ops session_ops = {
 	.send = conn_send,
@@ -279,6 +288,7 @@ static const struct vm_session_ops session_ops = {
 	.frame_pending = conn_frame_pending,
 	.pause = conn_pause,
 	.admit = admit_start,
+	.frame = session_frame,
 };
 
 /* Writes one queued message; returns -1 to close the connection. */
@@ -331,6 +341,18 @@ static void send_fatal(struct conn *c, enum vm_error_code e, const char *message
 }
 
 /* ---- sessions ---- */
+
+/* A frame of session s for the sinks that follow it (a few at most). */
+static void session_frame(const struct vm_session *s, const struct vm_model *m, uint64_t k,
+			  const float *weights)
+{
+	if (!srv.n_sinks)
+		return;
+	const char *id = vm_session_id(s);
+	for (size_t i = 0; i < srv.n_sinks; i++)
+		if (!strcmp(vm_sink_session(srv.sinks[i]), id))
+			vm_sink_frame(srv.sinks[i], m, k, weights);
+}
 
 static struct vm_session_config session_config(void)
 {
@@ -1068,6 +1090,7 @@ static const struct lws_protocols protocols[] = {
 	 * here; clients asking for visemed.v1 too. */
 	{"visemed.v1", callback, sizeof(struct conn), 4096, 0, NULL, 0},
 	{VM_WATCH_PROTOCOL_NAME, vm_watch_callback, 0, 0, 0, NULL, 0},
+	{VM_SINK_VTS_PROTOCOL, vm_sink_vts_callback, 0, 4096, 0, NULL, 0},
 	{NULL, NULL, 0, 0, 0, NULL, 0},
 };
 
@@ -1128,6 +1151,13 @@ static void reload(void)
 		fprintf(stderr, "visemed: reload: capture settings need a restart\n");
 	if (strcmp(c.event_loop, srv.cfg.event_loop) || strcmp(c.frame_writes, srv.cfg.frame_writes))
 		fprintf(stderr, "visemed: reload: backends need a restart\n");
+	if (c.n_sinks != srv.cfg.n_sinks ||
+	    memcmp(c.sinks, srv.cfg.sinks, c.n_sinks * sizeof *c.sinks) ||
+	    strcmp(c.state_directory, srv.cfg.state_directory))
+		fprintf(stderr, "visemed: reload: sinks and state_directory need a restart\n");
+	memcpy(c.sinks, srv.cfg.sinks, sizeof c.sinks);
+	c.n_sinks = srv.cfg.n_sinks;
+	snprintf(c.state_directory, sizeof c.state_directory, "%s", srv.cfg.state_directory);
 	snprintf(c.event_loop, sizeof c.event_loop, "%s", srv.cfg.event_loop);
 	snprintf(c.frame_writes, sizeof c.frame_writes, "%s", srv.cfg.frame_writes);
 	if (c.fps != srv.cfg.fps) {
@@ -1243,6 +1273,34 @@ static int start_backends(struct lws_context_creation_info *info)
 	return 0;
 }
 
+/* The sinks of the configuration, in the daemon's event loop; a bad one
+ * (an unknown output set, a host that does not resolve) stops the start. */
+static int start_sinks(void)
+{
+	char why[600];
+	if (srv.cfg.state_directory[0])
+		snprintf(srv.state_dir, sizeof srv.state_dir, "%s", srv.cfg.state_directory);
+	else
+		vm_sink_default_state_dir(srv.state_dir, sizeof srv.state_dir);
+	struct vm_sink_env env = {
+		.ctx = vm_loop_context(srv.loop),
+		.vhost = srv.vh,
+		.state_dir = srv.state_dir,
+		.fps = srv.cfg.fps,
+	};
+	for (size_t i = 0; i < srv.cfg.n_sinks; i++) {
+		if (vm_sink_new(&srv.cfg.sinks[i], (int)i, srv.model, &env, &srv.sinks[i], why,
+				sizeof why) < 0) {
+			fprintf(stderr, "visemed serve: %s%s%s\n",
+				srv.config_path ? srv.config_path : "", srv.config_path ? ": " : "",
+				why);
+			return -1;
+		}
+		srv.n_sinks = i + 1;
+	}
+	return 0;
+}
+
 static int start_capture(void)
 {
 	const struct vm_server_config *cfg = &srv.cfg;
@@ -1309,7 +1367,7 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 		info.ssl_cert_filepath = cfg->tls.cert;
 		info.ssl_private_key_filepath = cfg->tls.key;
 	}
-	if (start_backends(&info) < 0 || start_capture() < 0)
+	if (start_backends(&info) < 0 || start_sinks() < 0 || start_capture() < 0)
 		goto out;
 	write_port_file();
 	fprintf(stderr, "visemed: serving on %s:%d (%s /v1/sessions/{id}, %s /healthz and "
@@ -1322,6 +1380,8 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	vm_loop_run(srv.loop); /* until stop_loop() */
 	rc = 0;
 out:
+	for (size_t i = 0; i < srv.n_sinks; i++) /* before the context their connections use */
+		vm_sink_free(srv.sinks[i]);
 	vm_loop_free(srv.loop); /* the context with it */
 	vm_clock_free(srv.clock);
 	vm_signals_free(srv.signals);

@@ -7,6 +7,8 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include "sink.h"
+
 struct vm_auth;
 
 struct vm_server_config {
@@ -50,6 +52,10 @@ struct vm_server_config {
 	struct {
 		char cert[1024], key[1024]; /* PEM files; both empty: no TLS */
 	} tls;
+	/* Sessions' frames sent elsewhere (sink.h): VMC, VTube Studio. */
+	struct vm_sink_config sinks[VM_SINK_MAX];
+	size_t n_sinks;
+	char state_directory[1024]; /* empty: vm_sink_default_state_dir() */
 };
 
 void vm_server_config_init(struct vm_server_config *c);

@@ -59,6 +59,77 @@ static void choice(struct vm_jsonc_ctx *c, const cJSON *obj, const char *key, co
 		      allowed[2]);
 }
 
+/* "sinks": [{"type": "vmc", ...}, {"type": "vtubestudio", ...}] (sink.h). */
+static void load_sinks(struct vm_jsonc_ctx *c, const cJSON *arr, struct vm_server_config *sc)
+{
+	if (!arr || cJSON_IsNull(arr))
+		return;
+	if (!cJSON_IsArray(arr)) {
+		vm_jsonc_fail(c, "sinks: want a list of objects ({\"type\": \"vmc\", ...})");
+		return;
+	}
+	if (cJSON_GetArraySize(arr) > VM_SINK_MAX) {
+		vm_jsonc_fail(c, "sinks: at most %d", VM_SINK_MAX);
+		return;
+	}
+	sc->n_sinks = 0;
+	int i = 0;
+	const cJSON *o;
+	cJSON_ArrayForEach(o, arr) {
+		char where[32];
+		snprintf(where, sizeof where, "sinks[%d]", i++);
+		struct vm_sink_config *k = &sc->sinks[sc->n_sinks];
+		memset(k, 0, sizeof *k);
+		if (!cJSON_IsObject(o)) {
+			vm_jsonc_fail(c, "%s: want an object ({\"type\": \"vmc\", ...})", where);
+			return;
+		}
+		const cJSON *t = cJSON_GetObjectItemCaseSensitive(o, "type");
+		if (cJSON_IsString(t) && !strcmp(t->valuestring, "vmc"))
+			k->type = VM_SINK_VMC;
+		else if (cJSON_IsString(t) && !strcmp(t->valuestring, "vtubestudio"))
+			k->type = VM_SINK_VTUBESTUDIO;
+		else {
+			vm_jsonc_fail(c, "%s.type: want \"vmc\" or \"vtubestudio\"", where);
+			return;
+		}
+		snprintf(k->session, sizeof k->session, "mic");
+		vm_jsonc_string(c, o, "session", where, k->session, sizeof k->session);
+		if (!c->failed && !k->session[0])
+			vm_jsonc_fail(c, "%s.session: want a session id (\"mic\")", where);
+		static const char *const vmc_keys[] = {"type", "session", "address", "port",
+						       "output", NULL};
+		static const char *const vts_keys[] = {"type", "session", "url", NULL};
+		const char *const *keys = k->type == VM_SINK_VMC ? vmc_keys : vts_keys;
+		const cJSON *kv;
+		cJSON_ArrayForEach(kv, o) {
+			int j = 0;
+			while (keys[j] && strcmp(keys[j], kv->string))
+				j++;
+			if (!keys[j] && !c->failed)
+				vm_jsonc_fail(c, "%s.%s: not a key of a %s sink", where, kv->string,
+					      t->valuestring);
+		}
+		if (k->type == VM_SINK_VMC) {
+			snprintf(k->address, sizeof k->address, "127.0.0.1");
+			vm_jsonc_string(c, o, "address", where, k->address, sizeof k->address);
+			if (!cJSON_GetObjectItemCaseSensitive(o, "port"))
+				vm_jsonc_fail(c, "%s.port: missing (the receiver's UDP port; VSeeFace "
+						 "and most VMC receivers listen on 39539)",
+					      where);
+			k->port = (int)vm_jsonc_number(c, o, "port", where, 1, 65535, 39539);
+			snprintf(k->output, sizeof k->output, "vrm0");
+			vm_jsonc_string(c, o, "output", where, k->output, sizeof k->output);
+		} else {
+			snprintf(k->url, sizeof k->url, "ws://127.0.0.1:8001");
+			vm_jsonc_string(c, o, "url", where, k->url, sizeof k->url);
+		}
+		if (c->failed)
+			return;
+		sc->n_sinks++;
+	}
+}
+
 int vm_server_config_load(const char *path, struct vm_server_config *sc, char *why,
 			  size_t why_len)
 {
@@ -145,6 +216,9 @@ int vm_server_config_load(const char *path, struct vm_server_config *sc, char *w
 	vm_jsonc_string(&c, tls, "key", "tls", sc->tls.key, sizeof sc->tls.key);
 	if (!c.failed && !sc->tls.cert[0] != !sc->tls.key[0])
 		vm_jsonc_fail(&c, "tls: want both \"cert\" and \"key\" (PEM files), or neither");
+	load_sinks(&c, cJSON_GetObjectItemCaseSensitive(root, "sinks"), sc);
+	vm_jsonc_string(&c, root, "state_directory", "", sc->state_directory,
+			sizeof sc->state_directory);
 	struct vm_auth *auth = NULL;
 	if (!c.failed) {
 		e = vm_auth_load(cJSON_GetObjectItemCaseSensitive(root, "auth"),

@@ -72,6 +72,25 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	       "Captured samples dropped because the capture ring was full.", m->ring_overruns);
 	metric(&o, "visemed_log_lines_suppressed_total", "counter",
 	       "Log lines withheld by the per-session rate limit.", m->log_suppressed);
+	metric(&o, "visemed_vmc_bundles_sent_total", "counter",
+	       "OSC bundles (one per frame) sent by VMC sinks.", m->vmc_bundles_sent);
+	metric(&o, "visemed_vmc_refused_total", "counter",
+	       "VMC bundles not sent because no receiver listened (ECONNREFUSED).",
+	       m->vmc_refused);
+	metric(&o, "visemed_vmc_send_errors_total", "counter",
+	       "VMC bundles not sent for another reason (a full socket buffer ...).",
+	       m->vmc_send_errors);
+	metric(&o, "visemed_vtubestudio_connects_total", "counter",
+	       "Connections VTube Studio sinks tried.", m->vts_connects);
+	metric(&o, "visemed_vtubestudio_disconnects_total", "counter",
+	       "VTube Studio connections that failed or closed.", m->vts_disconnects);
+	metric(&o, "visemed_vtubestudio_frames_sent_total", "counter",
+	       "InjectParameterDataRequests sent to VTube Studio.", m->vts_frames_sent);
+	metric(&o, "visemed_vtubestudio_frames_dropped_total", "counter",
+	       "Frames replaced by a newer one before VTube Studio's socket took them.",
+	       m->vts_frames_dropped);
+	metric(&o, "visemed_vtubestudio_api_errors_total", "counter",
+	       "APIError answers from VTube Studio.", m->vts_api_errors);
 	put(&o, "# HELP visemed_rejected_messages_total Client messages answered with an error, "
 		"by code.\n# TYPE visemed_rejected_messages_total counter\n");
 	for (int e = 0; e < VM_ERR_COUNT; e++)

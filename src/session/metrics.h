@@ -25,6 +25,10 @@ struct vm_metrics {
 	uint64_t log_suppressed;
 	double tick_seconds_sum, tick_seconds_max;
 	int capture_up; /* -1: no capture configured */
+	/* sinks (src/daemon/sink.h) */
+	uint64_t vmc_bundles_sent, vmc_refused, vmc_send_errors;
+	uint64_t vts_connects, vts_disconnects, vts_frames_sent, vts_frames_dropped;
+	uint64_t vts_api_errors;
 };
 
 extern struct vm_metrics vm_metrics;

@@ -242,9 +242,12 @@ static void end_audio(struct vm_session *s, const char *reason)
 static void produce(struct vm_session *s, uint64_t k)
 {
 	const char *msg;
-	int len = vm_pipeline_frame_json(s->p, k, &msg, NULL);
+	const struct vm_frame_out *f;
+	int len = vm_pipeline_frame_json(s->p, k, &msg, &f);
 	if (len < 0)
 		return;
+	if (s->cfg.ops->frame)
+		s->cfg.ops->frame(s, vm_pipeline_model(s->p), k, f->weights);
 	for (size_t i = 0; i < s->n_cons; i++) {
 		if (!s->cons[i].frames)
 			continue;

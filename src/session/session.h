@@ -61,6 +61,14 @@ struct vm_session_ops {
 	 * not counted. */
 	int (*admit)(void *conn, const struct vm_session *s, const struct vm_session_claim *c,
 		     char *why, size_t why_len);
+	/* Optional: every frame the session makes, as numbers, for outputs
+	 * that are not connections (the daemon's sinks: VMC, VTube Studio).
+	 * k is the frame's number in its utterance (0 at each start),
+	 * weights the n_visemes weights of model m (the utterance's own;
+	 * borrowed for the call).  Called once per frame, consumers or
+	 * not.  Must not allocate. */
+	void (*frame)(const struct vm_session *s, const struct vm_model *m, uint64_t k,
+		      const float *weights);
 };
 
 struct vm_session_config {

@@ -67,6 +67,10 @@ if lws_dep.found()
   # The attacks of the adversarial run, one regression test each.
   test('attacks', python, args: [files('test_attacks.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # Sinks: VMC received by liblo's oscdump, VTube Studio against a test
+  # server of its published API.
+  test('sinks', python, args: [files('test_sinks.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Tokens, Origins and TLS (certificates made with the openssl command).
   test('security', python, args: [files('test_security.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

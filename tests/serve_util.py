@@ -56,18 +56,20 @@ class Daemon:
     (/metrics) present when the configuration asks for tokens."""
 
     def __init__(self, config=None, name="daemon", wait_clock=True, env=None, token=None,
-                 tls=False):
+                 tls=False, args=()):
         self.token = token
         self.tls = tls
         self.dir = tempfile.mkdtemp(prefix=name + "-", dir=TMP)
         self.port_file = os.path.join(self.dir, "port")
         self.err_path = os.path.join(self.dir, "stderr")
         self.config_path = None
+        extra = args  # further options of visemed serve
         args = [VISEMED, "serve", "--port", "0", "--port-file", self.port_file]
         if config is not None:
             self.config_path = os.path.join(self.dir, "visemed.json")
             self.write_config(config)
             args += ["--config", self.config_path]
+        args += list(extra)
         self._err = open(self.err_path, "w")
         self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                      stderr=self._err,

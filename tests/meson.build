@@ -67,6 +67,12 @@ if lws_dep.found()
   # The attacks of the adversarial run, one regression test each.
   test('attacks', python, args: [files('test_attacks.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  if liblo_dep.found()
+    test('sink-vmc',
+      executable('test-sink-vmc', 'test_sink_vmc.c',
+        dependencies: [daemon_dep, core_dep, cmocka_dep], link_with: alloc_count),
+      protocol: 'tap', env: rt_env, depends: alloc_preload)
+  endif
   # Sinks: VMC received by liblo's oscdump, VTube Studio against a test
   # server of its published API.
   test('sinks', python, args: [files('test_sinks.py')],

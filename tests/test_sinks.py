@@ -167,12 +167,14 @@ def test_vmc_without_receiver_loses_nothing():
         a, b = arun(run())
         loss = d.loss_ok()
         m = d.metrics()
+        said = d.stderr().count("no VMC receiver is listening")
     note(f"producer {len(a)}, watcher {len(b)} of {len(want)} frames; refused "
          f"{m['visemed_vmc_refused_total']:.0f}, sent {m['visemed_vmc_bundles_sent_total']:.0f}")
     for got in (a, b):
         assert len(got) >= len(want) - loss, (len(got), len(want), loss)
         assert [f["seq"] for f in got] == sorted({f["seq"] for f in got})
     assert m["visemed_vmc_refused_total"] > 0, m
+    assert said == 1, said  # once per outage, not per frame
     assert m["visemed_vmc_refused_total"] + m["visemed_vmc_bundles_sent_total"] + \
         m["visemed_vmc_send_errors_total"] >= len(want) - loss
 

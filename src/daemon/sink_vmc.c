@@ -36,6 +36,7 @@ struct vmc {
 	unsigned char *buf;
 	size_t cap;
 	bool refused_said;
+	unsigned delivered; /* sends in a row without a refusal */
 };
 
 static int vmc_sets(const struct vm_sink_config *c, const char **names)
@@ -139,9 +140,14 @@ static void vmc_frame(void *impl, const float *const *values, uint64_t k)
 		return;
 	if (send(v->fd, v->buf, len, MSG_DONTWAIT | MSG_NOSIGNAL) == (ssize_t)len) {
 		vm_metrics.vmc_bundles_sent++;
-		v->refused_said = false; /* said again at the next outage */
+		/* While nobody listens every other send succeeds (the refusal is
+		 * reported at the next one): an outage ends after a second of
+		 * frames without one, and the next is said again. */
+		if (++v->delivered >= 60)
+			v->refused_said = false;
 		return;
 	}
+	v->delivered = 0;
 	if (errno == ECONNREFUSED) {
 		vm_metrics.vmc_refused++; /* nobody listens there (yet) */
 		if (!v->refused_said) {

@@ -703,7 +703,10 @@ static void on_established(struct conn *c, struct lws *wsi)
 		send_fatal(c, VM_ERR_TOO_MANY_SESSIONS, msg);
 		return;
 	}
-	if (vm_session_attach(s, c, &c->who, now) == 0) {
+	/* ?output=NAME: this consumer's own output set (docs/PROTOCOL.md) */
+	char output[64];
+	const char *set = lws_get_urlarg_by_name(wsi, "output=", output, sizeof output);
+	if (vm_session_attach_output(s, c, &c->who, set, now) == 0) {
 		c->session = s;
 		vm_metrics.clients++;
 	}

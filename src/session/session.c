@@ -25,10 +25,13 @@
 #include "session.h"
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
+#include "visemed/retarget.h"
 
 #define NS 1000000000LL
 #define MAX_ITEM_ERRORS 8
-#define CONTROL_MAX 1024
+#define CONTROL_MAX 4096 /* a ready of VM_RETARGET_MAX_TARGETS names */
+/* Output sets computed at once per session: every shipped set fits. */
+#define MAX_STREAMS 8
 #define CONV_SAMPLES 1024
 /* Realtime audio received and not yet analysed, in bytes; the producer is
  * paused while less than PENDING_ROOM is free (one receive of the server). */
@@ -41,8 +44,24 @@ enum encoding { S16LE, F32LE };
 struct consumer {
 	void *conn;
 	struct vm_client who;
+	/* The consumer's own output set (a shipped name; "" follows the
+	 * session's), and the stream it reads while an utterance runs. */
+	char want[VM_RETARGET_NAME_MAX];
+	int stream;
 	bool frames;
 	bool audio_open; /* its binary message being received was accepted */
+};
+
+/* One output set computed for a session: each tick's frame is retargeted
+ * and encoded once, and every consumer of the set sends the same text. */
+struct stream {
+	struct vm_retarget *set; /* NULL: the slot is free */
+	struct vm_retarget_state *state;
+	float *values;
+	char *text; /* this tick's frame message */
+	size_t cap;
+	int len;
+	int users; /* consumers reading it, plus one for the session's set */
 };
 
 struct vm_session {
@@ -70,6 +89,8 @@ struct vm_session {
 	uint64_t next_k, frames;
 	int64_t last_input_ns;
 	const char *end_reason; /* why the audio ended: for `ended` */
+	struct stream streams[MAX_STREAMS]; /* bound to the pipeline's model */
+	int stream;                         /* the session's own set (start.output) */
 
 	uint8_t carry[4]; /* the producer's sample split across fragments */
 	size_t carry_len;
@@ -170,10 +191,21 @@ int vm_session_new(const char *id, const struct vm_session_config *c, struct vm_
 	return 0;
 }
 
+static void stream_clear(struct stream *st)
+{
+	vm_retarget_free(st->set);
+	vm_retarget_state_free(st->state);
+	free(st->values);
+	free(st->text);
+	*st = (struct stream){0};
+}
+
 void vm_session_free(struct vm_session *s)
 {
 	if (!s)
 		return;
+	for (int i = 0; i < MAX_STREAMS; i++)
+		stream_clear(&s->streams[i]);
 	vm_pipeline_free(s->p);
 	free(s->cons);
 	free(s->pending);
@@ -198,10 +230,130 @@ size_t vm_session_clients(const struct vm_session *s)
 	return s->n_cons;
 }
 
+static struct consumer *consumer(struct vm_session *s, void *conn);
+
+/* ---- output sets ---- */
+
+/* A set's stream: the one already computed for it, else a new one that
+ * takes the set (freed on failure).  Its index, or a negative errno. */
+static int stream_add(struct vm_session *s, struct vm_retarget *set)
+{
+	int free_slot = -1;
+	for (int i = 0; i < MAX_STREAMS; i++) {
+		struct stream *st = &s->streams[i];
+		if (st->set && !strcmp(vm_retarget_set_name(st->set), vm_retarget_set_name(set))) {
+			vm_retarget_free(set);
+			st->users++;
+			return i;
+		}
+		if (!st->set && free_slot < 0)
+			free_slot = i;
+	}
+	if (free_slot < 0) {
+		vm_retarget_free(set);
+		return -ENOSPC;
+	}
+	struct stream *st = &s->streams[free_slot];
+	int n = vm_retarget_count(set);
+	st->set = set;
+	st->cap = vm_encode_frame_max(n);
+	st->values = calloc((size_t)n, sizeof *st->values);
+	st->text = malloc(st->cap);
+	if (!st->values || !st->text ||
+	    (vm_retarget_has_state(set) && vm_retarget_state_new(set, s->cfg.fps, &st->state) < 0)) {
+		stream_clear(st);
+		return -ENOMEM;
+	}
+	st->users = 1;
+	return free_slot;
+}
+
+static void stream_release(struct vm_session *s, int i)
+{
+	if (i >= 0 && i < MAX_STREAMS && s->streams[i].set && --s->streams[i].users <= 0)
+		stream_clear(&s->streams[i]);
+}
+
+/* Loads a shipped set by name against model m: network clients name sets,
+ * they never make the daemon read a file. */
+static int load_set(const char *name, const struct vm_model *m, struct vm_retarget **out,
+		    char *why, size_t why_len)
+{
+	if (!vm_retarget_builtin_json(name)) {
+		snprintf(why, why_len,
+			 "no output set '%.40s' (visemes, oculus, arkit, vrm, vrm0, live2d, rhubarb)",
+			 name);
+		return -ENOENT;
+	}
+	return vm_retarget_load(name, m, out, why, why_len);
+}
+
+/* conn's stream for the running utterance: its own set, else the
+ * session's.  An own set that cannot be computed is reported and the
+ * consumer follows the session's. */
+static void consumer_bind(struct vm_session *s, struct consumer *c)
+{
+	c->stream = s->stream;
+	if (s->stream < 0)
+		return; /* the utterance did not begin */
+	if (c->want[0]) {
+		struct vm_retarget *set;
+		char why[300];
+		int e = load_set(c->want, vm_pipeline_model(s->p), &set, why, sizeof why);
+		if (e >= 0 && (e = stream_add(s, set)) < 0)
+			snprintf(why, sizeof why, "output: no room for another output set (%d at most)",
+				 MAX_STREAMS);
+		if (e >= 0) {
+			c->stream = e;
+			return;
+		}
+		errorf(s, c->conn, VM_ERR_BAD_FIELD, "output: %s; frames follow the session's set",
+		       why);
+		c->want[0] = '\0';
+	}
+	s->streams[c->stream].users++;
+}
+
+/* The utterance's streams: the session's set (taken), then each consumer's. */
+static void streams_begin(struct vm_session *s, struct vm_retarget *set)
+{
+	for (int i = 0; i < MAX_STREAMS; i++)
+		stream_clear(&s->streams[i]);
+	s->stream = stream_add(s, set); /* the first slot of an empty table */
+	if (s->stream < 0)
+		return;
+	for (size_t i = 0; i < s->n_cons; i++)
+		consumer_bind(s, &s->cons[i]);
+}
+
+/* This tick's frame for every stream.  [RT] */
+static void streams_frame(struct vm_session *s, uint64_t k, const char *msg, int len,
+			  const struct vm_frame_out *f)
+{
+	for (int i = 0; i < MAX_STREAMS; i++) {
+		struct stream *st = &s->streams[i];
+		if (!st->set)
+			continue;
+		if (vm_retarget_identity(st->set))
+			continue; /* the pipeline's own text */
+		vm_retarget_apply(st->set, st->state, f->weights, st->values);
+		struct vm_frame_out g = *f;
+		g.weights = st->values;
+		st->len = vm_encode_frame_json(st->text, st->cap, k, &g,
+					       vm_retarget_count(st->set), true);
+	}
+	(void)msg;
+	(void)len;
+}
+
 static void send_ready(struct vm_session *s, void *conn)
 {
 	char buf[CONTROL_MAX];
-	int n = vm_pipeline_ready_json(s->p, s->id, s->asap ? "asap" : "realtime", buf, sizeof buf);
+	struct consumer *c = consumer(s, conn);
+	const struct vm_retarget *set =
+		c && c->stream >= 0 && c->stream < MAX_STREAMS ? s->streams[c->stream].set : NULL;
+	int n = vm_pipeline_ready_json_output(s->p, s->id, s->asap ? "asap" : "realtime", set, buf,
+					      sizeof buf);
 	if (n > 0)
 		send_control(s, conn, buf, (size_t)n);
 }
@@ -242,13 +394,22 @@ static void end_audio(struct vm_session *s, const char *reason)
 static void produce(struct vm_session *s, uint64_t k)
 {
 	const char *msg;
-	int len = vm_pipeline_frame_json(s->p, k, &msg, NULL);
+	const struct vm_frame_out *f;
+	int len = vm_pipeline_frame_json(s->p, k, &msg, &f);
 	if (len < 0)
 		return;
+	streams_frame(s, k, msg, len, f);
 	for (size_t i = 0; i < s->n_cons; i++) {
 		if (!s->cons[i].frames)
 			continue;
-		s->cfg.ops->send(s->cons[i].conn, msg, (size_t)len,
+		int si = s->cons[i].stream;
+		const struct stream *st = si >= 0 ? &s->streams[si] : NULL;
+		bool own = st && st->set && !vm_retarget_identity(st->set);
+		const char *text = own ? st->text : msg;
+		int n = own ? st->len : len;
+		if (n < 0)
+			continue;
+		s->cfg.ops->send(s->cons[i].conn, text, (size_t)n,
 				 s->asap ? VM_SEND_FRAME : VM_SEND_FRAME_NOW);
 		vm_metrics.frames_sent++;
 	}
@@ -385,6 +546,12 @@ static const struct vm_client *client_of(struct vm_session *s, void *conn)
 int vm_session_attach(struct vm_session *s, void *conn, const struct vm_client *who,
 		      int64_t now)
 {
+	return vm_session_attach_output(s, conn, who, NULL, now);
+}
+
+int vm_session_attach_output(struct vm_session *s, void *conn, const struct vm_client *who,
+			     const char *output, int64_t now)
+{
 	s->now_ns = now;
 	if (!s->created_ns)
 		s->created_ns = now ? now : 1;
@@ -398,8 +565,25 @@ int vm_session_attach(struct vm_session *s, void *conn, const struct vm_client *
 								     "owner's)" : "");
 		return -ENOSPC;
 	}
-	s->cons[s->n_cons++] = (struct consumer){.conn = conn, .who = w, .frames = true};
+	struct consumer *c = &s->cons[s->n_cons++];
+	*c = (struct consumer){.conn = conn, .who = w, .frames = true};
 	s->empty_since_ns = 0;
+	if (output && output[0]) {
+		/* checked against the model of the next utterance (the running
+		 * one's when bound below) */
+		struct vm_retarget *set;
+		char why[300];
+		if (load_set(output, s->p ? vm_pipeline_model(s->p) : s->cfg.model, &set, why,
+			     sizeof why) < 0) {
+			errorf(s, conn, VM_ERR_BAD_FIELD, "output: %s; frames follow the session's "
+							  "set", why);
+		} else {
+			vm_retarget_free(set);
+			snprintf(c->want, sizeof c->want, "%s", output);
+		}
+	}
+	if (s->p)
+		consumer_bind(s, c);
 	if (s->state != IDLE)
 		send_ready(s, conn);
 	return 0;
@@ -409,8 +593,11 @@ void vm_session_detach(struct vm_session *s, void *conn, int64_t now)
 {
 	s->now_ns = now;
 	struct consumer *c = consumer(s, conn);
-	if (c)
+	if (c) {
+		if (s->p)
+			stream_release(s, c->stream);
 		*c = s->cons[--s->n_cons];
+	}
 	/* An owner without a token cannot come back: the session is free. */
 	if (s->owner.principal && !(s->owner.principal & VM_PRINCIPAL_TOKEN)) {
 		bool left = true;
@@ -492,6 +679,7 @@ struct utterance {
 	int emotion, profile;
 	bool asap;
 	bool recognise; /* phonemes from the audio, not from the producer */
+	struct vm_retarget *set; /* the session's output set: taken by begin_utterance */
 };
 
 static int begin_utterance(struct vm_session *s, void *producer, const struct utterance *u,
@@ -576,11 +764,6 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		errorf(s, conn, VM_ERR_BAD_FIELD, "start: pacing must be \"realtime\" or \"asap\"");
 		return;
 	}
-	if (output && strcmp(output, "visemes")) {
-		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: output '%.40s' is not supported "
-						    "(visemes)", output);
-		return;
-	}
 	const cJSON *jframes = cJSON_GetObjectItemCaseSensitive(o, "frames");
 	if (jframes && !cJSON_IsBool(jframes)) {
 		errorf(s, conn, VM_ERR_BAD_FIELD, "start: frames must be true or false");
@@ -596,6 +779,14 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		errorf(s, conn, VM_ERR_LIMIT, "start: %s", why);
 		return;
 	}
+	/* the set is checked against the next utterance's model before the
+	 * running utterance gives way */
+	struct vm_retarget *set;
+	if (load_set(output ? output : VM_RETARGET_DEFAULT, s->cfg.model, &set, why,
+		     sizeof why) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "start: output: %s", why);
+		return;
+	}
 
 	if (s->state != IDLE) /* the producer starts over */
 		finish_utterance(s, "restart");
@@ -607,6 +798,7 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		.profile = profile,
 		.asap = pacing && !strcmp(pacing, "asap"),
 		.recognise = recognise,
+		.set = set,
 	};
 	u.lookahead_s = lookahead_ms >= 0 ? lookahead_ms / 1e3
 			: u.recognise ? VM_PIPELINE_RECOGNISE_LOOKAHEAD_S
@@ -636,8 +828,15 @@ static int begin_utterance(struct vm_session *s, void *producer, const struct ut
 	pc.recognise = u->recognise;
 	int r = s->p ? vm_pipeline_restart(s->p, &pc, why, why_len)
 		     : vm_pipeline_new(&pc, &s->p, why, why_len);
-	if (r < 0)
+	if (r < 0) {
+		vm_retarget_free(u->set);
 		return r;
+	}
+	streams_begin(s, u->set);
+	if (s->stream < 0) {
+		snprintf(why, why_len, "out of memory");
+		return -ENOMEM;
+	}
 	s->rate = u->rate;
 	s->enc = u->enc;
 	s->lookahead = u->lookahead_s;
@@ -660,6 +859,10 @@ int vm_session_start_local(struct vm_session *s, double rate, bool recognise, in
 			   char *why, size_t why_len)
 {
 	const struct vm_model *m = s->cfg.model;
+	struct vm_retarget *set;
+	int e = load_set(VM_RETARGET_DEFAULT, m, &set, why, why_len);
+	if (e < 0)
+		return e;
 	if (s->state != IDLE)
 		finish_utterance(s, "restart");
 	s->local = true;
@@ -670,8 +873,9 @@ int vm_session_start_local(struct vm_session *s, double rate, bool recognise, in
 		.emotion = m->default_emotion,
 		.profile = m->default_profile,
 		.recognise = recognise,
+		.set = set,
 	};
-	int e = begin_utterance(s, NULL, &u, now, why, why_len);
+	e = begin_utterance(s, NULL, &u, now, why, why_len);
 	if (e < 0)
 		return e;
 	for (size_t i = 0; i < s->n_cons; i++)
@@ -803,6 +1007,50 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_
 	}
 }
 
+/* {"type":"output","output":NAME}: this consumer's own set from now on
+ * (null: the session's again).  A set that cannot be had is refused and the
+ * consumer keeps the one it has. */
+static void on_output(struct vm_session *s, void *conn, const cJSON *o)
+{
+	struct consumer *c = consumer(s, conn);
+	if (!c)
+		return;
+	const cJSON *j = cJSON_GetObjectItemCaseSensitive(o, "output");
+	if (!j || !(cJSON_IsString(j) || cJSON_IsNull(j))) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "output: want \"output\": a set's name (visemes, "
+						  "oculus, arkit, vrm, vrm0, live2d, rhubarb) or null");
+		return;
+	}
+	const char *name = cJSON_IsString(j) ? j->valuestring : "";
+	int stream = s->stream;
+	if (name[0]) {
+		struct vm_retarget *set;
+		char why[300];
+		const struct vm_model *m = s->p ? vm_pipeline_model(s->p) : s->cfg.model;
+		if (load_set(name, m, &set, why, sizeof why) < 0) {
+			errorf(s, conn, VM_ERR_BAD_FIELD, "output: %s; the set stays %s", why,
+			       c->want[0] ? c->want : "the session's");
+			return;
+		}
+		if (!s->p) {
+			vm_retarget_free(set); /* bound at the first start */
+		} else if ((stream = stream_add(s, set)) < 0) {
+			errorf(s, conn, VM_ERR_LIMIT, "output: no room for another output set in "
+						      "session %s (%d at most)", s->id, MAX_STREAMS);
+			return;
+		}
+	} else if (s->p && stream >= 0) {
+		s->streams[stream].users++;
+	}
+	snprintf(c->want, sizeof c->want, "%s", name);
+	if (s->p) {
+		stream_release(s, c->stream);
+		c->stream = stream;
+	}
+	if (s->state != IDLE)
+		send_ready(s, conn);
+}
+
 static void on_emotion(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
 {
 	if (!is_producer(s, conn, "emotion"))
@@ -876,6 +1124,8 @@ void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t l
 		on_phonemes(s, conn, o, now);
 	else if (!strcmp(type, "emotion"))
 		on_emotion(s, conn, o, now);
+	else if (!strcmp(type, "output"))
+		on_output(s, conn, o);
 	else if (!strcmp(type, "end")) {
 		if (is_producer(s, conn, "end")) {
 			end_audio(s, "end");

@@ -92,6 +92,11 @@ void vm_session_set_config(struct vm_session *s, const struct vm_session_config 
  * may take max_clients - 1. */
 int vm_session_attach(struct vm_session *s, void *conn, const struct vm_client *who,
 		      int64_t now_ns);
+/* The same for a consumer that asks for its own output set (a shipped
+ * set's name, visemed/retarget.h; NULL or "": the session's).  A name that
+ * cannot be had is reported to conn, which then follows the session's set. */
+int vm_session_attach_output(struct vm_session *s, void *conn, const struct vm_client *who,
+			     const char *output, int64_t now);
 /* Removes a connection; a producer leaving ends its utterance.  When the
  * last connection of an owner without a token leaves, the session has no
  * owner any more. */

@@ -64,6 +64,9 @@ test('session',
 if lws_dep.found()
   test('serve', python, args: [files('test_serve.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+  # Output sets: every set on speech, and per consumer through a socket.
+  test('outputs', python, args: [files('test_outputs.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # The attacks of the adversarial run, one regression test each.
   test('attacks', python, args: [files('test_attacks.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

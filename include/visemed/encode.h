@@ -25,6 +25,8 @@ extern "C" {
 
 /* Digits after the decimal point of weights and times: 1e-6 resolution. */
 #define VM_ENCODE_DECIMALS 6
+/* Weights are written within +-this (an output set's ranges are too). */
+#define VM_ENCODE_WEIGHT_MAX 1000.0f
 
 /* {"type":"frame","seq":S,"t":T,"w":[...]} plus "f0_hz" and "intensity_db"
  * when with_audio. */

@@ -17,7 +17,7 @@
 
 size_t vm_encode_frame_max(int n_weights)
 {
-	return 160 + (size_t)n_weights * 12;
+	return 160 + (size_t)n_weights * 14; /* ",-1000.000000" */
 }
 
 struct out {
@@ -78,9 +78,15 @@ static void put_fixed(struct out *o, double v, int decimals)
 }
 
 /* Weights are in [0, 1] by construction; clamping keeps it so on the wire. */
-static double clamp01(float w)
+/* A weight as written: the model's are in [0, 1], an output set's within
+ * its range (at most +-VM_ENCODE_WEIGHT_MAX); what rounds to zero is
+ * written 0, never -0. */
+static double weight_out(float w)
 {
-	return w > 0.0f ? (w < 1.0f ? w : 1.0) : 0.0;
+	if (!(fabsf(w) >= 5e-7f))
+		return 0.0; /* NaN too */
+	return w < VM_ENCODE_WEIGHT_MAX ? (w > -VM_ENCODE_WEIGHT_MAX ? w : -VM_ENCODE_WEIGHT_MAX)
+					: VM_ENCODE_WEIGHT_MAX;
 }
 
 static int finish(struct out *o, char *buf)
@@ -103,7 +109,7 @@ int vm_encode_frame_json(char *buf, size_t cap, uint64_t seq, const struct vm_fr
 	for (int i = 0; i < n; i++) {
 		if (i)
 			PUT(&o, ",");
-		put_fixed(&o, clamp01(f->weights[i]), VM_ENCODE_DECIMALS);
+		put_fixed(&o, weight_out(f->weights[i]), VM_ENCODE_DECIMALS);
 	}
 	PUT(&o, "]");
 	if (with_audio) {
@@ -126,7 +132,7 @@ int vm_encode_frame_csv(char *buf, size_t cap, const struct vm_frame_out *f, int
 	put_fixed(&o, f->intensity_db, 3);
 	for (int i = 0; i < n; i++) {
 		PUT(&o, ",");
-		put_fixed(&o, clamp01(f->weights[i]), VM_ENCODE_DECIMALS);
+		put_fixed(&o, weight_out(f->weights[i]), VM_ENCODE_DECIMALS);
 	}
 	PUT(&o, "\n");
 	return finish(&o, buf);

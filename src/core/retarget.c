@@ -11,6 +11,7 @@
 #include <cjson/cJSON.h>
 
 #include "jsonc.h"
+#include "visemed/encode.h"
 #include "visemed/retarget.h"
 
 #define MAX_CURVE_POINTS 16
@@ -90,9 +91,10 @@ static bool range(struct vm_jsonc_ctx *c, const cJSON *j, const char *key, float
 	const cJSON *a = cJSON_GetArrayItem(j, 0), *b = cJSON_GetArrayItem(j, 1);
 	if (!cJSON_IsArray(j) || cJSON_GetArraySize(j) != 2 || !cJSON_IsNumber(a) ||
 	    !cJSON_IsNumber(b) || !isfinite(a->valuedouble) || !isfinite(b->valuedouble) ||
-	    !(a->valuedouble < b->valuedouble) || fabs(a->valuedouble) > 1e6 ||
-	    fabs(b->valuedouble) > 1e6) {
-		vm_jsonc_fail(c, "%s: want [min, max], two numbers with min < max", key);
+	    !(a->valuedouble < b->valuedouble) || fabs(a->valuedouble) > VM_ENCODE_WEIGHT_MAX ||
+	    fabs(b->valuedouble) > VM_ENCODE_WEIGHT_MAX) {
+		vm_jsonc_fail(c, "%s: want [min, max], two numbers with min < max, within +-%g", key,
+			      (double)VM_ENCODE_WEIGHT_MAX);
 		return false;
 	}
 	*lo = (float)a->valuedouble;

@@ -664,6 +664,75 @@ static void test_realtime_pacing(void **state)
 	fake_clear(&a);
 }
 
+/* Output sets: consumers on three sets (the session's, one from the
+ * "URL", one by message) are paced without allocating; the visemes
+ * consumer's frames are the reference's, the others carry their set's
+ * number of weights; an unknown set is refused and the set kept. */
+static int weights_of(const char *msg)
+{
+	cJSON *o = cJSON_Parse(msg);
+	assert_non_null(o);
+	int n = cJSON_GetArraySize(cJSON_GetObjectItem(o, "w"));
+	cJSON_Delete(o);
+	return n;
+}
+
+static void test_output_sets_paced_without_allocating(void **state)
+{
+	char **ref;
+	int nref = reference(&ref);
+	struct vm_session *s = session(4);
+	struct fake a = {0}, ar = {0}, rh = {0}, bad = {0};
+	vm_session_attach(s, &a, NULL, 1);
+	assert_int_equal(vm_session_attach_output(s, &ar, NULL, "arkit", 1), 0);
+	vm_session_attach(s, &rh, NULL, 1);
+	text(s, &rh, "{\"type\":\"output\",\"output\":\"rhubarb\"}", 1);
+	text(s, &rh, "{\"type\":\"output\",\"output\":\"../../etc/passwd\"}", 1);
+	expect_error(&rh, "bad_field");
+	fake_clear(&rh);
+	assert_int_equal(vm_session_attach_output(s, &bad, NULL, "nope", 1), 0);
+	expect_error(&bad, "bad_field");
+	fake_clear(&bad);
+	int64_t t0 = 100 * NS;
+	stream_hello(s, &a, "realtime", 32000, t0);
+	text(s, &a, "{\"type\":\"end\"}", t0);
+	int produced = 0;
+	alloc_count_start();
+	for (int64_t tick = 0; tick < 240 * 2; tick++)
+		produced += vm_session_tick(s, t0 + tick * NS / 240);
+	struct alloc_counts ac = alloc_count_stop();
+	assert_int_equal(ac.allocs, 0);
+	assert_int_equal(ac.locks, 0);
+	assert_int_equal(produced, 60);
+	compare_frames(&a, ref, nref);
+	compare_frames(&bad, ref, nref); /* an unknown set: the session's */
+	struct {
+		struct fake *f;
+		const char *output;
+		int n;
+	} want[] = {{&ar, "\"output\":\"arkit\"", 19}, {&rh, "\"output\":\"rhubarb\"", 9}};
+	for (int w = 0; w < 2; w++) {
+		struct fake *f = want[w].f;
+		assert_string_equal(type_of(f, 0, NULL, 0), "ready");
+		assert_non_null(strstr(f->msgs[0], want[w].output));
+		int frames = 0;
+		for (int i = 0; i < f->n; i++)
+			if (f->is_frame[i]) {
+				assert_int_equal(weights_of(f->msgs[i]), want[w].n);
+				frames++;
+			}
+		assert_int_equal(frames, 60);
+	}
+	for (int i = 0; i < nref; i++)
+		free(ref[i]);
+	free(ref);
+	vm_session_free(s);
+	fake_clear(&a);
+	fake_clear(&ar);
+	fake_clear(&rh);
+	fake_clear(&bad);
+}
+
 /* Realtime audio in small messages waits for the tick; the producer is
  * paused when the pending buffer is nearly full and resumed once analysed;
  * streamed in 20 ms messages, paced ticks give the offline frames. */
@@ -953,6 +1022,7 @@ int main(void)
 		cmocka_unit_test(test_many_refused_items_counted_once),
 		cmocka_unit_test(test_producer_leaves_and_idle),
 		cmocka_unit_test(test_capture_session),
+		cmocka_unit_test(test_output_sets_paced_without_allocating),
 	};
 	return cmocka_run_group_tests_name("session", tests, setup, teardown);
 }

@@ -25,6 +25,8 @@ extern "C" {
 
 /* Digits after the decimal point of weights and times: 1e-6 resolution. */
 #define VM_ENCODE_DECIMALS 6
+/* Weights are written within +-this (an output set's ranges are too). */
+#define VM_ENCODE_WEIGHT_MAX 1000.0f
 
 /* {"type":"frame","seq":S,"t":T,"w":[...]} plus "f0_hz" and "intensity_db"
  * when with_audio. */
@@ -37,6 +39,10 @@ int vm_encode_frame_csv(char *buf, size_t cap, const struct vm_frame_out *f, int
 /* The CSV header: time_s,f0_hz,intensity_db, then the model's viseme names. */
 int vm_encode_csv_header(char *buf, size_t cap, const struct vm_model *m);
 
+/* The same with an output set's target names (visemed/retarget.h). */
+struct vm_retarget;
+int vm_encode_csv_header_output(char *buf, size_t cap, const struct vm_retarget *r);
+
 /* Room a frame message or CSV row of n weights needs at most. */
 size_t vm_encode_frame_max(int n_weights);
 
@@ -45,6 +51,9 @@ size_t vm_encode_frame_max(int n_weights);
  * has no session, pacing or sample rate to tell. */
 struct vm_ready_info {
 	const struct vm_model *model; /* "names": its visemes, in order */
+	/* Optional: the output set (visemed/retarget.h) whose names the frames
+	 * carry instead, told as "output" unless it is the default set. */
+	const struct vm_retarget *output;
 	double fps;
 	double lookahead_s;
 	const char *session;   /* optional */

@@ -13,10 +13,11 @@
 #include <string.h>
 
 #include "visemed/encode.h"
+#include "visemed/retarget.h"
 
 size_t vm_encode_frame_max(int n_weights)
 {
-	return 160 + (size_t)n_weights * 12;
+	return 160 + (size_t)n_weights * 14; /* ",-1000.000000" */
 }
 
 struct out {
@@ -77,9 +78,15 @@ static void put_fixed(struct out *o, double v, int decimals)
 }
 
 /* Weights are in [0, 1] by construction; clamping keeps it so on the wire. */
-static double clamp01(float w)
+/* A weight as written: the model's are in [0, 1], an output set's within
+ * its range (at most +-VM_ENCODE_WEIGHT_MAX); what rounds to zero is
+ * written 0, never -0. */
+static double weight_out(float w)
 {
-	return w > 0.0f ? (w < 1.0f ? w : 1.0) : 0.0;
+	if (!(fabsf(w) >= 5e-7f))
+		return 0.0; /* NaN too */
+	return w < VM_ENCODE_WEIGHT_MAX ? (w > -VM_ENCODE_WEIGHT_MAX ? w : -VM_ENCODE_WEIGHT_MAX)
+					: VM_ENCODE_WEIGHT_MAX;
 }
 
 static int finish(struct out *o, char *buf)
@@ -102,7 +109,7 @@ int vm_encode_frame_json(char *buf, size_t cap, uint64_t seq, const struct vm_fr
 	for (int i = 0; i < n; i++) {
 		if (i)
 			PUT(&o, ",");
-		put_fixed(&o, clamp01(f->weights[i]), VM_ENCODE_DECIMALS);
+		put_fixed(&o, weight_out(f->weights[i]), VM_ENCODE_DECIMALS);
 	}
 	PUT(&o, "]");
 	if (with_audio) {
@@ -125,7 +132,7 @@ int vm_encode_frame_csv(char *buf, size_t cap, const struct vm_frame_out *f, int
 	put_fixed(&o, f->intensity_db, 3);
 	for (int i = 0; i < n; i++) {
 		PUT(&o, ",");
-		put_fixed(&o, clamp01(f->weights[i]), VM_ENCODE_DECIMALS);
+		put_fixed(&o, weight_out(f->weights[i]), VM_ENCODE_DECIMALS);
 	}
 	PUT(&o, "\n");
 	return finish(&o, buf);
@@ -215,6 +222,19 @@ int vm_encode_csv_header(char *buf, size_t cap, const struct vm_model *m)
 	return finish(&o, buf);
 }
 
+int vm_encode_csv_header_output(char *buf, size_t cap, const struct vm_retarget *r)
+{
+	struct out o = {.p = buf, .end = buf + cap};
+	PUT(&o, "time_s,f0_hz,intensity_db");
+	for (int i = 0; i < vm_retarget_count(r); i++) {
+		const char *name = vm_retarget_name(r, i);
+		PUT(&o, ",");
+		put_str(&o, name, strlen(name));
+	}
+	PUT(&o, "\n");
+	return finish(&o, buf);
+}
+
 int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r)
 {
 	struct out o = {.p = buf, .end = buf + cap};
@@ -224,12 +244,22 @@ int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r)
 		put_escaped(&o, r->session);
 		PUT(&o, "\",");
 	}
+	/* the default set says nothing more than the model's names */
+	const struct vm_retarget *out = r->output;
+	if (out && !strcmp(vm_retarget_set_name(out), VM_RETARGET_DEFAULT))
+		out = NULL;
+	if (out) {
+		PUT(&o, "\"output\":\"");
+		put_escaped(&o, vm_retarget_set_name(out));
+		PUT(&o, "\",");
+	}
 	PUT(&o, "\"names\":[");
-	for (int v = 0; v < r->model->n_visemes; v++) {
+	int n = out ? vm_retarget_count(out) : r->model->n_visemes;
+	for (int v = 0; v < n; v++) {
 		if (v)
 			PUT(&o, ",");
 		PUT(&o, "\"");
-		put_escaped(&o, r->model->visemes[v].name);
+		put_escaped(&o, out ? vm_retarget_name(out, v) : r->model->visemes[v].name);
 		PUT(&o, "\"");
 	}
 	put_fmt(&o, "],\"fps\":%g,\"lookahead_ms\":%g", r->fps, r->lookahead_s * 1e3);

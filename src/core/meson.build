@@ -13,6 +13,18 @@ spectral_json_c = custom_target('spectral-weights',
   output: 'spectral_json.c',
   command: [python, files('../../scripts/embed.py'), 'vm_spectral_json', '@INPUT@', '@OUTPUT@'])
 
+# The shipped output sets (config/outputs/NAME.json), compiled in so that a
+# name works without installation; installed too, as examples to copy.
+output_sets = ['visemes', 'oculus', 'arkit', 'vrm', 'vrm0', 'live2d', 'rhubarb']
+output_sets_c = []
+foreach o : output_sets
+  output_sets_c += custom_target('output-' + o,
+    input: files('../../config/outputs/' + o + '.json'),
+    output: 'output_' + o + '.c',
+    command: [python, files('../../scripts/embed.py'), 'vm_output_' + o + '_json', '@INPUT@', '@OUTPUT@'])
+  install_data('../../config/outputs/' + o + '.json', install_dir: get_option('sysconfdir') / 'visemed' / 'outputs')
+endforeach
+
 core_sources = files(
   'analyser.c',    # audio -> pitch/intensity track (facade)
   'pitch.c',       #   Boersma autocorrelation + fixed-lag path finder
@@ -26,6 +38,7 @@ core_sources = files(
   'coart.c',       # co-articulation envelopes and frame combination
   'scheduler.c',   # incremental scheduler with lookahead
   'encode.c',      # frames and messages as protocol JSON / CSV
+  'retarget.c',    # output sets: visemes -> a rig's names (ARKit, VRM ...)
   'pipeline.c',    # analyser + scheduler + encoder, as render and sessions run them
   'version.c',
   'recognise.c',   # the recogniser: its settings and back ends
@@ -55,7 +68,7 @@ else
 endif
 
 libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
-  spectral_json_c,
+  spectral_json_c, output_sets_c,
   include_directories: [public_inc, util_inc],
   dependencies: core_deps,
   c_args: '-DVM_VERSION="@0@"'.format(meson.project_version()),
@@ -76,6 +89,7 @@ install_headers(
   '../../include/visemed/phoneme.h',
   '../../include/visemed/pipeline.h',
   '../../include/visemed/recognise.h',
+  '../../include/visemed/retarget.h',
   '../../include/visemed/scheduler.h',
   '../../include/visemed/weights.h',
   subdir: 'visemed')

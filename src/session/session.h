@@ -61,6 +61,14 @@ struct vm_session_ops {
 	 * not counted. */
 	int (*admit)(void *conn, const struct vm_session *s, const struct vm_session_claim *c,
 		     char *why, size_t why_len);
+	/* Optional: every frame the session makes, as numbers, for outputs
+	 * that are not connections (the daemon's sinks: VMC, VTube Studio).
+	 * k is the frame's number in its utterance (0 at each start),
+	 * weights the n_visemes weights of model m (the utterance's own;
+	 * borrowed for the call).  Called once per frame, consumers or
+	 * not.  Must not allocate. */
+	void (*frame)(const struct vm_session *s, const struct vm_model *m, uint64_t k,
+		      const float *weights);
 };
 
 struct vm_session_config {
@@ -92,6 +100,11 @@ void vm_session_set_config(struct vm_session *s, const struct vm_session_config 
  * may take max_clients - 1. */
 int vm_session_attach(struct vm_session *s, void *conn, const struct vm_client *who,
 		      int64_t now_ns);
+/* The same for a consumer that asks for its own output set (a shipped
+ * set's name, visemed/retarget.h; NULL or "": the session's).  A name that
+ * cannot be had is reported to conn, which then follows the session's set. */
+int vm_session_attach_output(struct vm_session *s, void *conn, const struct vm_client *who,
+			     const char *output, int64_t now);
 /* Removes a connection; a producer leaving ends its utterance.  When the
  * last connection of an owner without a token leaves, the session has no
  * owner any more. */

@@ -524,15 +524,17 @@ def test_recognising_session_equals_render():
     """A session started with "phonemes": "recognize" finds the phonemes in
     the audio itself: its frames equal `visemed render AUDIO.wav` (no
     phonemes) within 1e-6, streamed in real time or sent at once; the mouth
-    moves; a phonemes message is refused."""
+    moves; a phonemes message is refused.  For each recogniser of the build
+    (recognition.method; render --recogniser)."""
     if not have_recogniser():
         raise tap.Skip("this build has no phone recogniser: " +
                        run("align", speech("hello").wav).stderr.strip())
     sp = speech("bob")
-    want = sp.render_recognised()
-    assert max(max(f["w"][1:]) for f in want) > 0.3, "the recognised render never opens the mouth"
+    methods = ["spectral"]
+    if run("align", sp.wav, "--recogniser", "allphone").returncode == 0:
+        methods.append("allphone")
 
-    async def main(d):
+    async def main(d, method, want):
         for pacing, stream in (("asap", False), ("realtime", True)):
             c = await Client.open(d.url(f"rec-{pacing}"), pacing)
             await c.send(dict(start_msg(sp.rate), pacing=pacing, phonemes="recognize"))
@@ -548,12 +550,16 @@ def test_recognising_session_equals_render():
             frames = c.frames()
             assert_seq(frames, pacing, d.loss_ok(), count=len(want))
             assert_same_frames(frames, want, pacing)
-            note(f"recognising, {pacing}: {len(frames)} of {len(want)} frames equal to "
-                 "render without phonemes")
+            note(f"recognising ({method}), {pacing}: {len(frames)} of {len(want)} frames "
+                 "equal to render without phonemes")
             await c.close()
 
-    with Daemon() as d:
-        arun(main(d), timeout=60)
+    for method in methods:
+        want = sp.render_recognised("--recogniser", method)
+        assert max(max(f["w"][1:]) for f in want) > 0.3, \
+            f"the recognised render ({method}) never opens the mouth"
+        with Daemon({"recognition": {"method": method}}) as d:
+            arun(main(d, method, want), timeout=60)
 
 
 def test_burst_of_small_messages_loses_nothing():

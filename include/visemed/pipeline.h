@@ -52,9 +52,11 @@ struct vm_pipeline_config {
 	size_t max_events;      /* phonemes queued at once; default 256 */
 	/* Phonemes from the audio itself (visemed/recognise.h) instead of
 	 * vm_pipeline_phoneme(); default false.  recogniser: its settings
-	 * (NULL: vm_recogniser_config_init's). */
+	 * (NULL: vm_recogniser_config_init's, with recognise_method, NULL for
+	 * the default, and a delay that suits frames). */
 	bool recognise;
 	const struct vm_recogniser_config *recogniser;
+	const char *recognise_method; /* "spectral", "allphone" (recognise.h) */
 };
 
 /* The lookahead a recognising pipeline gets by default: a recognised

@@ -15,7 +15,7 @@
 static const char usage[] =
 	"usage: visemed align [OPTIONS] AUDIO.wav\n"
 	"\n"
-	"The phonemes recognised in a mono WAV (US English phones, PocketSphinx),\n"
+	"The phonemes recognised in a mono WAV (English phones),\n"
 	"or with --text its transcript's phonemes aligned to it, in ARPAbet with\n"
 	"their times: JSON lines {\"p\": \"AA\", \"start\": 0.12, \"end\": 0.19}\n"
 	"(seconds), or a Praat TextGrid with one tier \"phones\".\n"
@@ -26,6 +26,9 @@ static const char usage[] =
 	"                     espeak-ng's pronunciation) aligned to the audio\n"
 	"  --text-file F      the same, from a file\n"
 	"  --format F         jsonl (default) or textgrid\n"
+	"  --recogniser R     without --text: spectral (default; the viseme class\n"
+	"                     of each 10 ms, as one phone of it) or allphone\n"
+	"                     (PocketSphinx's phone search)\n"
 	"  -o, --output FILE  write to FILE instead of standard output\n"
 	"  -h, --help         this text\n";
 
@@ -34,8 +37,15 @@ struct phones {
 	size_t n, cap;
 };
 
+/* A recogniser may report a long phoneme in pieces as it goes: one here. */
 static int keep(struct phones *ph, const struct vm_recognised *r)
 {
+	struct vm_recognised *last = ph->n ? &ph->v[ph->n - 1] : NULL;
+	if (last && !strcmp(last->symbol, r->symbol) && last->end_s == r->start_s) {
+		last->end_s = r->end_s;
+		last->known_s = r->known_s;
+		return 0;
+	}
 	if (ph->n == ph->cap) {
 		size_t cap = ph->cap ? 2 * ph->cap : 256;
 		struct vm_recognised *v = realloc(ph->v, cap * sizeof *v);
@@ -56,8 +66,8 @@ static void align_warning(const char *line, void *arg)
 
 /* Every phoneme of the file, in time order: recognised, or aligned from a
  * transcript. */
-static int recognise_file(const char *path, const char *text, struct phones *ph,
-			  double *duration_s)
+static int recognise_file(const char *path, const char *text, const char *method,
+			  struct phones *ph, double *duration_s)
 {
 	char why[300];
 	struct vm_wav *w;
@@ -76,6 +86,7 @@ static int recognise_file(const char *path, const char *text, struct phones *ph,
 	}
 	struct vm_recogniser_config c;
 	vm_recogniser_config_init(&c, vm_wav_rate_hz(w));
+	c.method = method;
 	struct vm_recogniser *r = NULL;
 	float *x = malloc(BLOCK * sizeof *x);
 	if (!x)
@@ -150,10 +161,12 @@ int vm_cmd_align(int argc, char **argv)
 		{"output", required_argument, NULL, 'o'},
 		{"text", required_argument, NULL, 't'},
 		{"text-file", required_argument, NULL, 'T'},
+		{"recogniser", required_argument, NULL, 'R'},
 		{"help", no_argument, NULL, 'h'},
 		{NULL, 0, NULL, 0},
 	};
-	const char *format = "jsonl", *output = NULL, *text = NULL, *text_file = NULL;
+	const char *format = "jsonl", *output = NULL, *text = NULL, *text_file = NULL,
+		   *recogniser = NULL;
 	int c;
 	optind = 1;
 	while ((c = getopt_long(argc, argv, "o:h", opts, NULL)) != -1) {
@@ -169,6 +182,9 @@ int vm_cmd_align(int argc, char **argv)
 			break;
 		case 'T':
 			text_file = optarg;
+			break;
+		case 'R':
+			recogniser = optarg;
 			break;
 		case 'h':
 			return vm_cli_usage(usage, true);
@@ -189,7 +205,7 @@ int vm_cmd_align(int argc, char **argv)
 		return 2;
 	struct phones ph = {0};
 	double duration_s = 0.0;
-	int e = recognise_file(argv[optind], transcript, &ph, &duration_s);
+	int e = recognise_file(argv[optind], transcript, recogniser, &ph, &duration_s);
 	free(transcript);
 	if (e < 0) {
 		free(ph.v);

@@ -17,9 +17,9 @@ static const char usage[] =
 	"computed exactly as visemed serve would stream them.  PHONEMES is JSON\n"
 	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds) or a Praat\n"
 	"TextGrid (the \"phones\" tier, as the Montreal Forced Aligner writes).\n"
-	"Without PHONEMES they are recognised in the audio (US English phones),\n"
-	"as a recognising session of visemed serve would (default lookahead 250),\n"
-	"or, given the transcript, aligned to it (--text, --text-file).\n"
+	"Without PHONEMES they are recognised in the audio (English phones), as a\n"
+	"recognising session of visemed serve would (default lookahead 250), or,\n"
+	"given the transcript, aligned to it (--text, --text-file).\n"
 	"\n"
 	"CSV columns: time_s, f0_hz and intensity_db of the analysis frame at that\n"
 	"time, then one weight (0..1) per viseme, the rest viseme 'sil' included.\n"
@@ -41,6 +41,8 @@ static const char usage[] =
 	"  --text T          the transcript of the audio: its words' phonemes are\n"
 	"                    aligned to it instead of read from PHONEMES\n"
 	"  --text-file F     the same, from a file\n"
+	"  --recogniser R    without PHONEMES or text: spectral (default) or\n"
+	"                    allphone (PocketSphinx)\n"
 	"  --model FILE      the model (default: the built-in config/model.json)\n"
 	"  -o, --output FILE write to FILE instead of standard output\n"
 	"  -q, --quiet       no warnings\n"
@@ -125,6 +127,7 @@ int vm_cmd_render(int argc, char **argv)
 		{"output-set", required_argument, NULL, 'S'},
 		{"text", required_argument, NULL, 't'},
 		{"text-file", required_argument, NULL, 'T'},
+		{"recogniser", required_argument, NULL, 'R'},
 		{"clip-stats", required_argument, NULL, 'c'},
 		{"output", required_argument, NULL, 'o'},
 		{"quiet", no_argument, NULL, 'q'},
@@ -133,7 +136,7 @@ int vm_cmd_render(int argc, char **argv)
 	};
 	struct vm_cli_common common = VM_CLI_COMMON_INIT;
 	const char *output = NULL, *format = "csv", *stats = "running", *text = NULL,
-		   *text_file = NULL, *set_name = NULL;
+		   *text_file = NULL, *set_name = NULL, *recogniser = NULL;
 	bool quiet = false;
 	int c;
 	optind = 1;
@@ -158,6 +161,9 @@ int vm_cmd_render(int argc, char **argv)
 			break;
 		case 'T':
 			text_file = optarg;
+			break;
+		case 'R':
+			recogniser = optarg;
 			break;
 		case 'o':
 			output = optarg;
@@ -221,6 +227,7 @@ int vm_cmd_render(int argc, char **argv)
 		   : !strcmp(format, "cues") ? VM_RENDER_CUES
 					     : VM_RENDER_CSV;
 	o.whole_clip_stats = !strcmp(stats, "whole");
+	o.recogniser = recogniser;
 	if (quiet)
 		o.warnings = NULL;
 	o.text = transcript;

@@ -294,6 +294,7 @@ static int make_pipeline(struct render *r, const char *wav_path)
 	c.emotion = o->emotion;
 	c.profile = profile;
 	c.recognise = !r->phonemes_path && !o->text;
+	c.recognise_method = o->recogniser;
 	char inner[300];
 	e = vm_pipeline_new(&c, &r->p, inner, sizeof inner);
 	if (m != o->model)

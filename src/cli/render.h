@@ -34,6 +34,9 @@ struct vm_render_opts {
 	/* A transcript to align to the audio (visemed/align.h) instead of a
 	 * phoneme file; NULL: none. */
 	const char *text;
+	/* Without phonemes or text: the recogniser's method (visemed/recognise.h;
+	 * NULL: the default). */
+	const char *recogniser;
 	/* The output set the frames are retargeted to (visemed/retarget.h;
 	 * borrowed, loaded against `model`); NULL: the model's visemes. */
 	const struct vm_retarget *output;

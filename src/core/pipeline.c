@@ -39,6 +39,7 @@ struct vm_pipeline {
 	/* recognising: the recogniser, and its final phonemes until the
 	 * frames reach their known_s (a ring, oldest first) */
 	struct vm_recogniser *rec;
+	char rec_method[16]; /* its method, when made from recognise_method */
 	struct vm_recognised *held;
 	size_t held_head, held_n;
 	size_t recognised, dropped;
@@ -156,14 +157,16 @@ static int set_recogniser(struct vm_pipeline *p, const struct vm_pipeline_config
 		return -ENOMEM;
 	}
 	p->held_head = p->held_n = 0;
+	const char *method = c->recognise_method ? c->recognise_method : "spectral";
 	if (p->rec && c->sample_rate_hz == p->cfg.sample_rate_hz && !c->recogniser &&
-	    !p->cfg.recogniser)
+	    !p->cfg.recogniser && !strcmp(method, p->rec_method))
 		return vm_recogniser_reset(p->rec);
 	struct vm_recogniser_config rc;
 	if (c->recogniser) {
 		rc = *c->recogniser;
 	} else {
 		vm_recogniser_config_init(&rc, c->sample_rate_hz);
+		rc.method = method;
 		rc.delay_s = RECOGNISE_DELAY_S;
 	}
 	rc.sample_rate_hz = c->sample_rate_hz;
@@ -173,6 +176,8 @@ static int set_recogniser(struct vm_pipeline *p, const struct vm_pipeline_config
 		return e;
 	vm_recogniser_free(p->rec);
 	p->rec = r;
+	/* a caller's own settings are never reused by a reset */
+	snprintf(p->rec_method, sizeof p->rec_method, "%s", c->recogniser ? "" : method);
 	return 0;
 }
 
@@ -196,6 +201,7 @@ int vm_pipeline_new(const struct vm_pipeline_config *c, struct vm_pipeline **out
 		goto fail;
 	p->cfg = *c;
 	p->cfg.recogniser = NULL; /* borrowed for the call only */
+	p->cfg.recognise_method = NULL;
 	vm_model_ref(c->model);
 	*out = p;
 	return 0;
@@ -248,6 +254,7 @@ int vm_pipeline_restart(struct vm_pipeline *p, const struct vm_pipeline_config *
 	vm_model_unref(p->cfg.model);
 	p->cfg = *c;
 	p->cfg.recogniser = NULL;
+	p->cfg.recognise_method = NULL;
 	p->recognised = p->dropped = 0;
 	return 0;
 }

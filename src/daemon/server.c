@@ -365,6 +365,7 @@ static struct vm_session_config session_config(void)
 		.max_events = srv.cfg.max_phonemes,
 		.idle_timeout_s = srv.cfg.session_idle_timeout_s,
 		.log_lines_per_s = srv.cfg.log_lines_per_s,
+		.recognise_method = srv.cfg.recogniser,
 	};
 }
 

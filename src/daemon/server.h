@@ -41,6 +41,7 @@ struct vm_server_config {
 		double retry_s;     /* 2 */
 		bool recognise;     /* phonemes from the audio (true), or from clients */
 	} capture;
+	char recogniser[16];  /* recognition.method: "spectral" or "allphone" */
 	char port_file[1024]; /* if set, the bound port is written there */
 	/* Back ends (src/daemon/loop.h, sendq.h): "auto" picks the best one
 	 * this build and this kernel have. */

@@ -33,6 +33,7 @@ void vm_server_config_init(struct vm_server_config *c)
 	c->capture.sample_rate = 16000;
 	c->capture.retry_s = 2;
 	c->capture.recognise = true;
+	snprintf(c->recogniser, sizeof c->recogniser, "spectral");
 	snprintf(c->event_loop, sizeof c->event_loop, "auto");
 	snprintf(c->frame_writes, sizeof c->frame_writes, "auto");
 }
@@ -55,8 +56,11 @@ static void choice(struct vm_jsonc_ctx *c, const cJSON *obj, const char *key, co
 			snprintf(dst, cap, "%s", allowed[i]);
 			return;
 		}
-	vm_jsonc_fail(c, "%s.%s: want \"%s\", \"%s\" or \"%s\"", where, key, allowed[0], allowed[1],
-		      allowed[2]);
+	char list[128] = "";
+	for (int i = 0; allowed[i]; i++)
+		snprintf(list + strlen(list), sizeof list - strlen(list), "%s\"%s\"",
+			 i == 0 ? "" : allowed[i + 1] ? ", " : " or ", allowed[i]);
+	vm_jsonc_fail(c, "%s.%s: want %s", where, key, list);
 }
 
 /* "sinks": [{"type": "vmc", ...}, {"type": "vtubestudio", ...}] (sink.h). */
@@ -213,6 +217,9 @@ int vm_server_config_parse(const char *text, size_t len, const char *path,
 		vm_jsonc_fail(&c, "capture.phonemes: want \"recognize\" or \"client\"");
 	else if (ph)
 		sc->capture.recognise = !strcmp(ph->valuestring, "recognize");
+	static const char *const methods[] = {"spectral", "allphone", NULL};
+	choice(&c, cJSON_GetObjectItemCaseSensitive(root, "recognition"), "method", "recognition",
+	       methods, sc->recogniser, sizeof sc->recogniser);
 	const cJSON *be = cJSON_GetObjectItemCaseSensitive(root, "backends");
 	static const char *const loops[] = {"auto", "libev", "poll", NULL};
 	static const char *const writes[] = {"auto", "io_uring", "send", NULL};

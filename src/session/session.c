@@ -828,6 +828,7 @@ static int begin_utterance(struct vm_session *s, void *producer, const struct ut
 	pc.profile = u->profile;
 	pc.max_events = s->cfg.max_events;
 	pc.recognise = u->recognise;
+	pc.recognise_method = s->cfg.recognise_method;
 	int r = s->p ? vm_pipeline_restart(s->p, &pc, why, why_len)
 		     : vm_pipeline_new(&pc, &s->p, why, why_len);
 	if (r < 0) {

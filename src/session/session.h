@@ -80,6 +80,8 @@ struct vm_session_config {
 	size_t max_events;        /* phoneme queue of the scheduler */
 	double idle_timeout_s;    /* see vm_session_tick */
 	int log_lines_per_s;      /* rate limit of this session's log */
+	const char *recognise_method; /* of recognising utterances (recognise.h);
+				       * NULL: the default */
 };
 
 struct vm_session;

@@ -420,6 +420,7 @@ class Bench:
         self.test_options = []
         if args.test_lookahead is not None:
             self.test_options = ["--lookahead", str(args.test_lookahead)]
+        self.recogniser = ["--recogniser", args.recogniser] if args.recogniser else []
 
     def render(self, out, wav, *rest):
         cmd = [self.visemed, "render", wav, *rest, "-q", "-o", out]
@@ -477,7 +478,8 @@ class Bench:
             rc, _, err, test_cpu = self.render(test_csv, wav, test_jsonl, "--alphabet", "espeak")
             aligned = test
         elif mode == "recognise":
-            rc, _, err, test_cpu = self.render(test_csv, wav, *self.test_options)
+            rc, _, err, test_cpu = self.render(test_csv, wav, *self.test_options,
+                                               *self.recogniser)
         else:
             rc, _, err, test_cpu = self.render(test_csv, wav, "--text", it["text"],
                                                *self.test_options)
@@ -692,6 +694,8 @@ def main():
                          "(default: the command's own)")
     ap.add_argument("--truth-lookahead", type=float, metavar="MS",
                     help="render the truth with this lookahead (default: render's own)")
+    ap.add_argument("--recogniser", metavar="METHOD",
+                    help="recognise mode: render's --recogniser (spectral, allphone)")
     ap.add_argument("--self-check", metavar="MODE", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.repeat < 1:

@@ -540,7 +540,7 @@ def test_recognising_session_equals_render():
             await c.send(dict(start_msg(sp.rate), pacing=pacing, phonemes="recognize"))
             ready = await c.next("ready")
             assert ready.get("phonemes") == "recognize", ready
-            assert ready["lookahead_ms"] == 250, ready
+            assert ready["lookahead_ms"] == (250 if method == "allphone" else 175), ready
             await c.send({"type": "phonemes", "items": [{"p": "a", "start": 0, "end": 0.1}]})
             err = await c.next("error")
             assert err["code"] == "unsupported" and "recognises" in err["message"], err

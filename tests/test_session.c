@@ -230,7 +230,7 @@ static void test_recognising_start(void **state)
 		assert_string_equal(type, "ready");
 		assert_string_equal(cJSON_GetObjectItem(o, "phonemes")->valuestring, "recognize");
 		assert_float_equal(cJSON_GetObjectItem(o, "lookahead_ms")->valuedouble,
-				   VM_PIPELINE_RECOGNISE_LOOKAHEAD_S * 1e3, 1e-9);
+				   vm_pipeline_recognise_lookahead_s(NULL) * 1e3, 1e-9);
 		fake_clear(&a);
 		text(s, &a, "{\"type\":\"phonemes\",\"items\":[{\"p\":\"a\",\"start\":0,"
 			    "\"end\":0.1}]}", 2);

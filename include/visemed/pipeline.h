@@ -59,10 +59,12 @@ struct vm_pipeline_config {
 	const char *recognise_method; /* "spectral", "allphone" (recognise.h) */
 };
 
-/* The lookahead a recognising pipeline gets by default: a recognised
- * phoneme is final some time after its end (vm_recogniser_delay_s), and a
- * frame can show only the phonemes final by its horizon. */
-#define VM_PIPELINE_RECOGNISE_LOOKAHEAD_S 0.25
+/* The lookahead a recognising pipeline gets by default, for a recogniser
+ * method (NULL: the default): a recognised phoneme is final some time after
+ * its end (vm_recogniser_delay_s), and a frame can show only the phonemes
+ * final by its horizon.  Measured (docs/BENCHMARKS.md, Recognition): 0.175 s
+ * for spectral (99.7 % of the agreement at 0.25 s), 0.25 s for allphone. */
+double vm_pipeline_recognise_lookahead_s(const char *method);
 
 /* Fills *c with the model's defaults for audio at sample_rate_hz. */
 void vm_pipeline_config_init(struct vm_pipeline_config *c, struct vm_model *model,

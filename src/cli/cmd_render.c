@@ -18,7 +18,8 @@ static const char usage[] =
 	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds) or a Praat\n"
 	"TextGrid (the \"phones\" tier, as the Montreal Forced Aligner writes).\n"
 	"Without PHONEMES they are recognised in the audio (English phones), as a\n"
-	"recognising session of visemed serve would (default lookahead 250), or,\n"
+	"recognising session of visemed serve would (default lookahead 175 ms,\n"
+	"250 with --recogniser allphone), or,\n"
 	"given the transcript, aligned to it (--text, --text-file).\n"
 	"\n"
 	"CSV columns: time_s, f0_hz and intensity_db of the analysis frame at that\n"
@@ -232,7 +233,7 @@ int vm_cmd_render(int argc, char **argv)
 		o.warnings = NULL;
 	o.text = transcript;
 	if (!phonemes && !transcript)
-		o.lookahead_s = VM_PIPELINE_RECOGNISE_LOOKAHEAD_S;
+		o.lookahead_s = vm_pipeline_recognise_lookahead_s(recogniser);
 	if (vm_cli_common_apply("render", &common, m, &o) < 0) {
 		vm_retarget_free(set);
 		vm_model_unref(m);

@@ -45,6 +45,11 @@ struct vm_pipeline {
 	size_t recognised, dropped;
 };
 
+double vm_pipeline_recognise_lookahead_s(const char *method)
+{
+	return method && !strcmp(method, "allphone") ? 0.25 : 0.175;
+}
+
 void vm_pipeline_config_init(struct vm_pipeline_config *c, struct vm_model *model,
 			     double sample_rate_hz)
 {

@@ -803,7 +803,7 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 		.set = set,
 	};
 	u.lookahead_s = lookahead_ms >= 0 ? lookahead_ms / 1e3
-			: u.recognise ? VM_PIPELINE_RECOGNISE_LOOKAHEAD_S
+			: u.recognise ? vm_pipeline_recognise_lookahead_s(s->cfg.recognise_method)
 				      : s->cfg.lookahead_s;
 	if (begin_utterance(s, conn, &u, now, why, sizeof why) < 0) {
 		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: %s", why);
@@ -872,7 +872,8 @@ int vm_session_start_local(struct vm_session *s, double rate, bool recognise, in
 	struct utterance u = {
 		.rate = rate,
 		.enc = F32LE,
-		.lookahead_s = recognise ? VM_PIPELINE_RECOGNISE_LOOKAHEAD_S : s->cfg.lookahead_s,
+		.lookahead_s = recognise ? vm_pipeline_recognise_lookahead_s(s->cfg.recognise_method)
+				       : s->cfg.lookahead_s,
 		.emotion = m->default_emotion,
 		.profile = m->default_profile,
 		.recognise = recognise,

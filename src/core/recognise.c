@@ -94,12 +94,12 @@ int vm_recogniser_reset(struct vm_recogniser *r)
 
 int vm_recogniser_push_f32(struct vm_recogniser *r, const float *x, size_t n)
 {
-	return r ? r->ops->push_f32(r->impl, x, n) : -EINVAL;
+	return r ? r->ops->push(r->impl, x, NULL, n) : -EINVAL;
 }
 
 int vm_recogniser_push_s16(struct vm_recogniser *r, const int16_t *x, size_t n)
 {
-	return r ? r->ops->push_s16(r->impl, x, n) : -EINVAL;
+	return r ? r->ops->push(r->impl, NULL, x, n) : -EINVAL;
 }
 
 int vm_recogniser_finish(struct vm_recogniser *r)

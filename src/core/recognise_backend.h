@@ -20,8 +20,9 @@ struct vm_recogniser_ops {
 	int (*make)(const struct vm_recogniser_config *c, void **impl, char *why, size_t why_len);
 	void (*destroy)(void *impl);
 	int (*reset)(void *impl);
-	int (*push_f32)(void *impl, const float *x, size_t n);
-	int (*push_s16)(void *impl, const int16_t *x, size_t n);
+	/* n samples: f (float) or else s (16-bit); both NULL with n > 0 is
+	 * -EINVAL */
+	int (*push)(void *impl, const float *f, const int16_t *s, size_t n);
 	int (*finish)(void *impl);
 	int (*next)(void *impl, struct vm_recognised *out);
 	double (*delay_s)(const void *impl);

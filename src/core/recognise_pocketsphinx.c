@@ -772,8 +772,9 @@ static int take_block(struct allphone *r, const float *x, size_t n, bool last)
 	return settle(r);
 }
 
-static int push(struct allphone *r, const float *f, const int16_t *s, size_t n)
+static int ap_push(void *impl, const float *f, const int16_t *s, size_t n)
 {
+	struct allphone *r = impl;
 	if (!r || (n > 0 && !f && !s))
 		return -EINVAL;
 	if (r->finished)
@@ -792,16 +793,6 @@ static int push(struct allphone *r, const float *f, const int16_t *s, size_t n)
 		}
 	}
 	return 0;
-}
-
-static int ap_push_f32(void *impl, const float *x, size_t n)
-{
-	return push(impl, x, NULL, n);
-}
-
-static int ap_push_s16(void *impl, const int16_t *x, size_t n)
-{
-	return push(impl, NULL, x, n);
 }
 
 static int ap_finish(void *impl)
@@ -840,8 +831,7 @@ const struct vm_recogniser_ops vm_recogniser_allphone_ops = {
 	.make = ap_make,
 	.destroy = ap_destroy,
 	.reset = ap_reset,
-	.push_f32 = ap_push_f32,
-	.push_s16 = ap_push_s16,
+	.push = ap_push,
 	.finish = ap_finish,
 	.next = ap_next,
 	.delay_s = ap_delay_s,

@@ -513,8 +513,9 @@ static int advance(struct spectral *r)
 	}
 }
 
-static int push(struct spectral *r, const float *f, const int16_t *s, size_t n)
+static int sp_push(void *impl, const float *f, const int16_t *s, size_t n)
 {
+	struct spectral *r = impl;
 	if (!r)
 		return -EINVAL;
 	if (r->finished)
@@ -548,16 +549,6 @@ static int push(struct spectral *r, const float *f, const int16_t *s, size_t n)
 		}
 	}
 	return 0;
-}
-
-static int sp_push_f32(void *impl, const float *x, size_t n)
-{
-	return push(impl, x, NULL, n);
-}
-
-static int sp_push_s16(void *impl, const int16_t *x, size_t n)
-{
-	return push(impl, NULL, x, n);
 }
 
 static int sp_finish(void *impl)
@@ -610,8 +601,7 @@ const struct vm_recogniser_ops vm_recogniser_spectral_ops = {
 	.make = sp_make,
 	.destroy = sp_destroy,
 	.reset = sp_reset,
-	.push_f32 = sp_push_f32,
-	.push_s16 = sp_push_s16,
+	.push = sp_push,
 	.finish = sp_finish,
 	.next = sp_next,
 	.delay_s = sp_delay_s,

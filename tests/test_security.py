@@ -125,6 +125,8 @@ def test_missing_or_wrong_token_401():
         assert d.http("/metrics", token=NPC)[0] == 403
         assert d.http("/metrics", token=METRICS)[0] == 200
         assert d.http("/metrics?access_token=" + METRICS)[0] == 200
+        m = d.metrics()
+        assert m["visemed_upgrades_refused_unauthorized_total"] == 6, m
         assert_no_secret_logged(d)
 
 
@@ -265,6 +267,7 @@ def test_origins():
                 assert await refused(d.url("o"), origin=origin) == 403, origin
             assert await produce(d, "native") > 0  # no Origin: a native client
         arun(go())
+        assert d.metrics()["visemed_upgrades_refused_forbidden_total"] == 5
     with Daemon({}) as d:  # by default only the daemon's own pages
         async def go2():
             assert await refused(d.url("o"), origin="https://app.example.org") == 403

@@ -650,6 +650,10 @@ static int confirm_upgrade(struct lws *wsi)
 	int status = request_grant(wsi, true, &g);
 	if (!status)
 		return 0;
+	if (status == HTTP_STATUS_UNAUTHORIZED)
+		vm_metrics.refused_unauthorized++;
+	else
+		vm_metrics.refused_forbidden++;
 	return http_refuse(wsi, status) < 0 ? -1 : 1;
 }
 

@@ -70,6 +70,12 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	       m->frames_partial);
 	metric(&o, "visemed_ring_overruns_total", "counter",
 	       "Captured samples dropped because the capture ring was full.", m->ring_overruns);
+	metric(&o, "visemed_upgrades_refused_unauthorized_total", "counter",
+	       "Connections refused at the WebSocket upgrade with 401 (no or a wrong token).",
+	       m->refused_unauthorized);
+	metric(&o, "visemed_upgrades_refused_forbidden_total", "counter",
+	       "Connections refused at the WebSocket upgrade with 403 (an Origin not allowed).",
+	       m->refused_forbidden);
 	metric(&o, "visemed_log_lines_suppressed_total", "counter",
 	       "Log lines withheld by the per-session rate limit.", m->log_suppressed);
 	metric(&o, "visemed_vmc_bundles_sent_total", "counter",

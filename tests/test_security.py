@@ -211,10 +211,9 @@ def test_sighup_rereads_token_file():
             assert "reloaded" in line and "tokens (1, token_file read)" in line, line
             assert await produce(d, "b", extra_headers=bearer(second)) > 0
             assert await refused(d.url("b"), extra_headers=bearer(first)) == 401
-            # a connection keeps what it was granted when it connected
-            await kept.send(start_msg(16000, "asap"))
-            await kept.next("ready")
-            await kept.close()
+            # a connection of the removed token is closed: revoked
+            await kept.error("forbidden", fatal=True)
+            await kept.wait_closed(5)
 
             # a bad file keeps the running tokens, and says why
             write_tokens('[{"token": "x", "roles": ["sing"]}]')

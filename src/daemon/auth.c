@@ -345,6 +345,14 @@ int vm_auth_check(const struct vm_auth *a, const char *authorization, const char
 	return 0;
 }
 
+bool vm_auth_principal_known(const struct vm_auth *a, uint64_t principal)
+{
+	for (size_t i = 0; a && i < a->n_tokens; i++)
+		if (a->tokens[i].principal == principal)
+			return true;
+	return false;
+}
+
 bool vm_auth_session_allowed(const struct vm_auth *a, const struct vm_grant *g,
 			     const char *session_id)
 {

@@ -64,6 +64,10 @@ const char *vm_auth_token_file(const struct vm_auth *a); /* NULL: none */
 int vm_auth_check(const struct vm_auth *a, const char *authorization, const char *query_token,
 		  struct vm_grant *g);
 
+/* Is `principal` (vm_grant's) still one of the tokens' (a reload may have
+ * removed it)? */
+bool vm_auth_principal_known(const struct vm_auth *a, uint64_t principal);
+
 /* May the grant's token use this session id (its "sessions" globs)? */
 bool vm_auth_session_allowed(const struct vm_auth *a, const struct vm_grant *g,
 			     const char *session_id);

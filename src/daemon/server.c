@@ -1114,6 +1114,23 @@ static int load_model(struct vm_model **out, const struct vm_server_config *c)
 	return e;
 }
 
+/* After a reload: a connection whose token is no longer configured is
+ * closed (a token removed is revoked); the others keep what they were
+ * granted when they connected. */
+static void revoke_removed_tokens(void)
+{
+	size_t n = 0;
+	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (!is_token(&c->who) || c->close_after ||
+		    vm_auth_principal_known(srv.cfg.auth, c->who.principal))
+			continue;
+		send_fatal(c, VM_ERR_FORBIDDEN, "this connection's token was removed (revoked)");
+		n++;
+	}
+	if (n)
+		fprintf(stderr, "visemed: %zu connections of tokens the reload removed closed\n", n);
+}
+
 static void reload(void)
 {
 	struct vm_server_config c;
@@ -1194,7 +1211,7 @@ static void reload(void)
 	snprintf(c.address, sizeof c.address, "%s", srv.cfg.address);
 	c.port = srv.cfg.port;
 	c.capture = srv.cfg.capture;
-	vm_auth_unref(srv.cfg.auth); /* open connections keep what they were granted */
+	vm_auth_unref(srv.cfg.auth);
 	srv.cfg = c;
 	if (c.tls.cert[0])
 		lws_tls_cert_updated(vm_loop_context(srv.loop), c.tls.cert, c.tls.key, NULL, 0, NULL,
@@ -1207,6 +1224,7 @@ static void reload(void)
 			"model and lookahead from each session's next utterance\n",
 		vm_auth_token_count(c.auth), vm_auth_token_file(c.auth) ? ", token_file read" : "",
 		c.tls.cert[0] ? ", the certificate for new connections" : "");
+	revoke_removed_tokens();
 }
 
 /* The clock ticks at 4 x fps, so that a frame leaves within a quarter of

@@ -1383,7 +1383,8 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	struct lws_context_creation_info info;
 	memset(&info, 0, sizeof info);
 	info.port = cfg->port;
-	info.iface = cfg->address;
+	/* lws takes an interface name or an address: "localhost" is neither */
+	info.iface = !strcmp(cfg->address, "localhost") ? "127.0.0.1" : cfg->address;
 	info.protocols = protocols;
 	info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_VALIDATE_UTF8;
 	info.fd_limit_per_thread = 0;

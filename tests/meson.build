@@ -112,7 +112,9 @@ test('align',
 test_recognise = executable('test-recognise', 'test_recognise.c',
   dependencies: [core_dep, cmocka_dep, sndfile_dep, cjson_dep, m_dep],
   c_args: pocketsphinx_dep.found() ? [] : ['-DVM_TEST_NO_ALLPHONE=1'])
-foreach method : ['spectral', 'allphone']
+# Without espeak-ng there is no speech: the spectral back end is then left
+# to the tests of render and the daemon; allphone's -ENOSYS still runs.
+foreach method : espeak_dep.found() ? ['spectral', 'allphone'] : ['allphone']
   test('recognise-' + method, test_recognise,
     protocol: 'tap', env: tap_env + ['VISEMED=' + visemed.full_path(),
       'VM_TEST_RECOGNISE_METHOD=' + method], depends: visemed, timeout: 600)

@@ -261,7 +261,7 @@ def test_consumers_with_their_own_sets():
             assert ready[0]["output"] == s, ready
             fr = cl.frames()
             assert_seq(fr, cl.name, 0, count=len(want[s][1]))
-            assert_same_frames(fr, want[s][1], f"{cl.name} ({s})")
+            assert_same_frames(fr, want[s][1], f"{cl.name} ({s})", daemon=d)
         # switching mid-session: b takes live2d for the next utterance, a
         # goes back to the session's set
         await b.send({"type": "output", "output": "live2d"})
@@ -276,7 +276,7 @@ def test_consumers_with_their_own_sets():
             assert ready["names"] == want[s][0]["names"], (cl.name, ready)
             fr = cl.frames()[n:]
             assert_seq(fr, cl.name, 0, count=len(want[s][1]))
-            assert_same_frames(fr, want[s][1], f"{cl.name} ({s})")
+            assert_same_frames(fr, want[s][1], f"{cl.name} ({s})", daemon=d)
         for cl in (prod, a, b, c, e):
             await cl.close()
         note(f"5 consumers of one session on vrm, arkit, rhubarb, then visemes and live2d: "

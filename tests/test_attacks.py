@@ -226,8 +226,13 @@ def test_large_message_buffer_returned():
             await c.send(big)
             await c.next("error")  # not_started: the message was read whole
         grown = d.rss_kb() - before
-        note(f"40 connections after a 1 MB message each: RSS {grown / 1024:+.1f} MiB")
-        assert grown < 12 * 1024, f"RSS grew by {grown} KiB"
+        held = d.counter("visemed_rx_buffer_bytes")
+        note(f"40 connections after a 1 MB message each: {held / 1024:.0f} KiB of text buffers "
+             f"held, RSS {grown / 1024:+.1f} MiB")
+        assert held <= 40 * 16384, f"{held} bytes of text buffers held"
+        if "address" not in os.environ.get("VISEMED_SANITIZERS", "") and \
+                not os.environ.get("ASAN_OPTIONS"):  # ASan keeps what is freed a while
+            assert grown < 12 * 1024, f"RSS grew by {grown} KiB"
         for c in cs:
             await c.close()
 

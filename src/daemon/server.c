@@ -572,6 +572,7 @@ static void conn_destroy(struct conn *c)
 	free(c->frame);
 	for (int i = 0; i < CTRL_SLOTS; i++)
 		free(c->ctrl[i]);
+	vm_metrics.rx_buffer_bytes -= c->rx_cap;
 	free(c->rx);
 	free(c->http_body);
 	c->frame = NULL;
@@ -780,6 +781,7 @@ static void on_receive(struct conn *c, const void *in, size_t len)
 					return;
 				}
 				c->rx = p;
+				vm_metrics.rx_buffer_bytes += cap - c->rx_cap;
 				c->rx_cap = cap;
 			}
 			memcpy(c->rx + c->rx_len, in, len);
@@ -789,6 +791,7 @@ static void on_receive(struct conn *c, const void *in, size_t len)
 	if (last && !c->rx_too_big)
 		vm_session_text(c->session, c, c->rx, c->rx_len, now);
 	if (last && c->rx_cap > RX_KEEP) { /* a large message's buffer goes back */
+		vm_metrics.rx_buffer_bytes -= c->rx_cap;
 		free(c->rx);
 		c->rx = NULL;
 		c->rx_cap = c->rx_len = 0;

@@ -109,7 +109,9 @@ static int vmc_bind(void *impl, const struct vm_retarget *const *sets, int n_set
 		lo_arg **argv = lo_message_get_argv(m);
 		if (!argv)
 			goto oom;
-		v->val[i] = &argv[1]->f;
+		/* the float itself, not through the union: OSC aligns arguments
+		 * to 4 bytes, lo_arg wants 8 (UBSan) */
+		v->val[i] = (float *)(void *)argv[1];
 	}
 	lo_message apply = lo_message_new();
 	if (!apply || lo_bundle_add_message(v->bundle, "/VMC/Ext/Blend/Apply", apply) < 0) {

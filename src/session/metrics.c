@@ -70,6 +70,9 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	       m->frames_partial);
 	metric(&o, "visemed_ring_overruns_total", "counter",
 	       "Captured samples dropped because the capture ring was full.", m->ring_overruns);
+	metric(&o, "visemed_rx_buffer_bytes", "gauge",
+	       "Memory connections hold for the text messages they are receiving.",
+	       (unsigned long long)m->rx_buffer_bytes);
 	metric(&o, "visemed_upgrades_refused_unauthorized_total", "counter",
 	       "Connections refused at the WebSocket upgrade with 401 (no or a wrong token).",
 	       m->refused_unauthorized);

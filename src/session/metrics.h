@@ -22,6 +22,7 @@ struct vm_metrics {
 	uint64_t producers_paused;  /* times a producer's reading was paused */
 	uint64_t ring_overruns;
 	uint64_t rejected[VM_ERR_COUNT];
+	size_t rx_buffer_bytes; /* held by connections for text messages */
 	uint64_t refused_unauthorized, refused_forbidden; /* at the upgrade: 401, 403 */
 	uint64_t log_suppressed;
 	double tick_seconds_sum, tick_seconds_max;

@@ -107,6 +107,48 @@ en|250|75|Whisper softly, the beast is sleeping. One false move and those sharp 
 en+m3|170|55|Welcome to Moonbrook, weary wanderer. Sit by the warm fire, share some soup with us, and tell us what news you bring from the frozen north.
 EOF
 
+# One long recording, condition long: the first eight lines one after the
+# other (their voices, speeds and pitches) with 0.8 s of silence after
+# each, some 62 s; the truth is their phonemes moved to their place, the
+# text theirs joined.  What an actor's whole take gives the aligner at once.
+mkdir -p "$out/long"
+pause=$out/long/pause.wav
+sox -n -r 22050 -b 16 -c 1 "$pause" trim 0 0.8
+set --
+at=0
+: > "$out/long/phonemes.jsonl"
+text=
+for k in 1 2 3 4 5 6 7 8; do
+	d=$out/u0$k
+	set -- "$@" "$d/speech.wav" "$pause"
+	awk -v at="$at" '{
+		match($0, /"start": [-0-9.e]+/); s = substr($0, RSTART + 9, RLENGTH - 9) + at
+		match($0, /"end": [-0-9.e]+/); e = substr($0, RSTART + 7, RLENGTH - 7) + at
+		match($0, /"p": "[^"]*"/); p = substr($0, RSTART, RLENGTH)
+		printf "{%s, \"start\": %.6f, \"end\": %.6f}\n", p, s, e
+	}' "$d/phonemes.jsonl" >> "$out/long/phonemes.jsonl"
+	at=$(awk -v a="$at" -v d="$(soxi -D "$d/speech.wav")" 'BEGIN { printf "%.6f", a + d + 0.8 }')
+	text="$text${text:+ }$(grep "^u0$k-orig	" "$tsv" | cut -f9)"
+done
+sox "$@" "$out/long/speech.wav"
+rm -f "$pause"
+item long long long/speech.wav long/phonemes.jsonl mixed - - "$text"
+# The same take with a transcript that holds a line more than the take
+# does: the tenth line, in the middle (after the fourth) and at the end
+# (the whole-file search finds no path through either).
+t4=
+for k in 1 2 3 4; do t4="$t4${t4:+ }$(grep "^u0$k-orig	" "$tsv" | cut -f9)"; done
+t10=$(grep "^u10-orig	" "$tsv" | cut -f9)
+item long-extra-mid long-extra long/speech.wav long/phonemes.jsonl mixed - - \
+	"$t4 $t10${text#"$t4"}"
+item long-extra-end long-extra long/speech.wav long/phonemes.jsonl mixed - - "$text $t10"
+# And with a transcript that lacks the take's fifth line.
+t5=$(grep "^u05-orig	" "$tsv" | cut -f9)
+item long-missing long-missing long/speech.wav long/phonemes.jsonl mixed - - \
+	"$t4${text#"$t4 $t5"}"
+printf 'long: %.2f s, %s phonemes\n' "$(soxi -D "$out/long/speech.wav")" \
+	"$(wc -l < "$out/long/phonemes.jsonl")"
+
 # Recorded speech: Front_Center.wav says "Front Center".
 alsa=/usr/share/sounds/alsa
 if [ -r "$alsa/Front_Center.wav" ]; then

@@ -287,13 +287,15 @@ class Daemon:
         self.log_path = os.path.join(TMP, f"serve-{n}.log")
         cmd = [VISEMED, "serve", "--port", "0", "--port-file", self.port_file, *args]
         # clients send the phonemes unless a test asks for recognition
+        # ("phonemes": None: the key left out, the daemon's default)
         config = dict(config or {})
         config["capture"] = dict({"phonemes": "client"}, **config.get("capture", {}))
-        if config is not None:
-            path = os.path.join(TMP, f"serve-{n}.json")
-            with open(path, "w") as f:
-                json.dump(config, f)
-            cmd += ["--config", path]
+        if config["capture"]["phonemes"] is None:
+            del config["capture"]["phonemes"]
+        path = os.path.join(TMP, f"serve-{n}.json")
+        with open(path, "w") as f:
+            json.dump(config, f)
+        cmd += ["--config", path]
         with open(self.log_path, "w") as log:
             self.proc = spawn(cmd, env, log)
         deadline = time.monotonic() + 10
@@ -526,6 +528,96 @@ async def mic_consumer(port):
     return out
 
 
+def has_recogniser():
+    """Whether this build recognises phonemes (visemed align says so when
+    it cannot: a build without PocketSphinx)."""
+    r = subprocess.run([VISEMED, "align", os.path.join(TMP, "say", "speech.wav")],
+                       capture_output=True, text=True, timeout=60)
+    if r.returncode == 0:
+        return True
+    assert "no phone recogniser" in r.stderr, f"visemed align failed: {r.stderr[-800:]}"
+    return False
+
+
+@needs_jack
+def test_capture_recognises_by_default():
+    """Without capture.phonemes the capture session finds the phonemes in
+    the speech it records: its watcher's ready says "phonemes": "recognize",
+    a phonemes message gets an unsupported error (and the frames go on), and
+    the mouth opens while the speech plays and rests in its pauses.  A build
+    without a recogniser falls back to client phonemes, says so once in the
+    log, and its ready has no phonemes field."""
+    recognises = has_recogniser()
+    d = Daemon(CAPTURE_ENV, "--capture", config={"capture": {"phonemes": None}})
+    try:
+        assert d.wait_metric("visemed_capture_up", 1, 5) == 1, d.log()[-800:]
+        result = asyncio.run(recognising_watcher(d.port, 2 * PERIOD_S + 0.5))
+        missed = d.metric("visemed_frames_skipped_total") + \
+            d.metric("visemed_frames_dropped_total")
+        assert d.http("/healthz") == (200, "ok\n")
+    finally:
+        d.stop()
+    ready, frames, errors = result["ready"], result["frames"], result["errors"]
+    fallback = [x for x in d.our_lines() if "cannot be recognised" in x]
+    if not recognises:
+        assert "phonemes" not in ready, ready
+        assert not errors, errors
+        assert len(fallback) == 1 and "its clients may send them" in fallback[0], fallback
+        raise tap.Skip("this build has no phone recogniser: the fallback to client "
+                       "phonemes checked, the recognition not")
+    assert not fallback, fallback
+    assert ready.get("phonemes") == "recognize" and ready["lookahead_ms"] == 250, ready
+    assert len(errors) == 1 and errors[0]["code"] == "unsupported" and \
+        "recognises" in errors[0]["message"], errors
+    check_frame_run(frames, "mic", missed)
+    after = [f for f in frames if f["recv"] > result["error_at"]]
+    assert len(after) > 2 * FPS, f"{len(after)} frames after the error: the session goes on"
+
+    # The mouth opens in the speech: sil < 0.5 in a good share of the loud
+    # frames (bench/recognition.py's quiet floor, 40 dB), and it rests in
+    # the input's pauses.
+    loud = [f for f in frames if f["intensity_db"] > 40.0]
+    quiet = [f for f in frames if in_silence(f["t"], margin=0.3)]
+    assert len(loud) > 3 * FPS and len(quiet) > 20, (len(loud), len(quiet))
+    opened = sum(f["w"][0] < 0.5 for f in loud) / len(loud)
+    rested = sum(f["w"][0] > 0.9 for f in quiet) / len(quiet)
+    print(f"# recognised capture: mouth open (sil < 0.5) in {opened:.0%} of {len(loud)} loud "
+          f"frames, at rest (sil > 0.9) in {rested:.0%} of {len(quiet)} frames of the pauses")
+    assert opened >= 0.30, f"the mouth opens in only {opened:.0%} of the loud frames"
+    assert rested >= 0.80, f"the mouth rests in only {rested:.0%} of the pauses' frames"
+    names = ready["names"]
+    assert max(max(f["w"][1:]) for f in loud) > 0.5, "no viseme above 0.5"
+    # more than one shape: a recogniser stuck on one phoneme is no recogniser
+    shapes = {max(range(1, len(names)), key=lambda i: f["w"][i]) for f in loud
+              if f["w"][0] < 0.5}
+    assert len(shapes) >= 4, [names[i] for i in shapes]
+
+
+async def recognising_watcher(port, seconds):
+    """A watcher of the capture session: its ready, a phonemes message it
+    sends (and the error for it), then `seconds` of frames."""
+    out = {"frames": [], "errors": []}
+    async with websockets.connect(f"ws://127.0.0.1:{port}/v1/sessions/mic",
+                                  max_size=None) as ws:
+        got = await recv_until(ws, "ready", 5)
+        assert [m["type"] for m in got] == ["ready"], got
+        out["ready"] = got[0]
+        await ws.send(json.dumps({"type": "phonemes", "alphabet": "arpabet",
+                                  "items": [{"p": "AA", "start": 0.0, "end": 0.1}]}))
+        out["error_at"] = time.monotonic()
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            m = await recv_json(ws, 2)
+            if m["type"] == "frame":
+                m["recv"] = time.monotonic()
+                out["frames"].append(m)
+            elif m["type"] == "error":
+                out["errors"].append(m)
+            else:
+                raise AssertionError(f"unexpected message {m}")
+    return out
+
+
 def run_other_session(port):
     """An ordinary producer session, while capture is down."""
     async def go():
@@ -704,6 +796,7 @@ if __name__ == "__main__":
         test_devices_without_any_input,
         test_devices_lists_the_input,
         test_capture_frames_from_real_speech,
+        test_capture_recognises_by_default,
         test_capture_device_missing,
         test_capture_device_missing_among_others,
         test_capture_no_default_input,

@@ -14,15 +14,28 @@
  *      that allows exactly those phonemes in that order, each pronunciation
  *      of a word, and optional silence between words (PocketSphinx's
  *      grammar search, with a phone per grammar word and very wide beams);
- *   4. if that search finds no path through the whole grammar, it runs
- *      again without any pruning (the exact Viterbi path; only while
- *      phonemes x frames stay within a budget, some 40 s of speech), and if
- *      that fails too, the phonemes are recognised instead (PocketSphinx's
- *      phone loop over the whole utterance): never an error, but a warning
- *      each, and vm_aligner_stats() says which one gave the result.  A text
- *      with more phonemes than the audio can hold (one per 30 ms) goes to
- *      recognition directly, so that the cost stays bounded by the audio's
- *      length, not the text's;
+ *   4. if that search finds no path through the whole grammar (audio of
+ *      40 s or more with pauses skips it and goes piece by piece at once,
+ *      which costs less on long audio and aligns as well):
+ *      - audio of 20 s or more (a whole take) that has pauses of 0.3 s or
+ *        more is cut in the middle of its pauses into pieces of 3 s or
+ *        more, and the words are aligned piece after piece, in order: each
+ *        piece's words start where the previous piece's ended and end
+ *        where the search finds them best, within a window around the
+ *        share of the text its speech predicts; a piece that fits badly or
+ *        not at all is searched again with its start free as well (words
+ *        the audio lacks are skipped, with a warning), then without
+ *        pruning, and only a piece that still fails has its phonemes
+ *        recognised instead, with a warning that names its time span;
+ *      - shorter audio, or audio without pauses, is searched again without
+ *        any pruning (the exact Viterbi path; only while phonemes x frames
+ *        stay within a budget, some 40 s of speech), and if that fails too,
+ *        the phonemes are recognised instead (PocketSphinx's phone loop
+ *        over the whole utterance);
+ *      never an error, but a warning each, and vm_aligner_stats() says
+ *      which one gave the result.  A text with more phonemes than the audio
+ *      can hold (one per 30 ms) goes to recognition directly, so that the
+ *      cost stays bounded by the audio's length, not the text's;
  *   5. a text that does not match the audio aligns anyway (badly): when
  *      the alignment puts silence over more than a tenth of the loud audio,
  *      a warning says the text may not match.
@@ -119,6 +132,7 @@ enum vm_align_method {
 	VM_ALIGN_GRAMMAR,      /* the grammar search with very wide beams */
 	VM_ALIGN_GRAMMAR_WIDE, /* its retry without pruning */
 	VM_ALIGN_RECOGNISED,   /* phone recognition: not aligned to the text */
+	VM_ALIGN_PIECES,       /* piece by piece between pauses (see 4. above) */
 };
 
 struct vm_align_stats {
@@ -132,6 +146,9 @@ struct vm_align_stats {
 	 * silence: about 0 when the text matches the audio, much more when not
 	 * (a warning above 0.1); 0 for recognised phonemes. */
 	double silence_in_speech;
+	/* VM_ALIGN_PIECES: the pieces, those whose phonemes were recognised,
+	 * and the words of the text that no piece's audio held */
+	size_t pieces, pieces_recognised, words_left_out;
 };
 
 /* The figures of the last successful vm_align(); all zero before one. */

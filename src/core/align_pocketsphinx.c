@@ -56,6 +56,19 @@
  * text, 16-93 % with another sentence but one at 4.5 %), and above 10 % a
  * warning says so.
  *
+ * Long audio, piece by piece: the search over a whole take fails when a
+ * line of the text is missing from the audio (or the other way round),
+ * and then the unpruned retry is too large and recognition would lose
+ * the text everywhere.  The pieces (between pauses) are searched in
+ * order, each with a grammar of its share of the words that may end at
+ * any word boundary of a window, so that the next piece starts exactly
+ * where this one's words ended, and that may also start later (skipping
+ * words) where the previous piece failed or this one fits badly; which
+ * words a result used is read back by parsing its phones as the
+ * grammar's words.  On bench/recognition_corpus.sh's 62 s take with a
+ * line too many in its text, every piece aligned and the extra line's 22
+ * words were left out exactly (docs/BENCHMARKS.md).
+ *
  * The fallback.  PocketSphinx's allphone search with the model's phone
  * language model, over the whole utterance: the phonemes heard, not the
  * text's, but timed, which is better for animation than nothing.
@@ -80,6 +93,7 @@
 #include <pocketsphinx.h>
 #include <sphinxbase/ckd_alloc.h>
 #include <sphinxbase/fsg_model.h>
+#include <sphinxbase/glist.h>
 #include <soxr.h>
 #ifdef VM_ALIGN_ESPEAK
 #include <espeak-ng/speak_lib.h>
@@ -109,6 +123,8 @@
  * there or is not, and the acoustics decide (0.001-0.5 made no difference
  * that mattered on espeak-ng speech). */
 #define SILPROB 0.1
+/* The probability of each word a piece's free start skips (see grammar()). */
+#define SKIP_PROB 0.1
 /* Peak of the triangular dither, in 16-bit steps (see the top). */
 #define DITHER_LSB 16.0f
 /* The exhaustive retry keeps a history entry per grammar arc and frame
@@ -757,14 +773,27 @@ static int to_model_rate(double rate, const float *x, size_t n, int16_t **out, s
  * Searches
  * ------------------------------------------------------------------------ */
 
-/* The grammar of the text (see the top of the file). */
-static fsg_model_t *grammar(struct vm_aligner *a, const struct lexicon *l)
+/* Which words a grammar holds and where its paths may start and end: the
+ * words [w0, w1) of the text, entered at any word boundary in
+ * [w0, start_hi] and left at any in [end_lo, w1] (null transitions from
+ * the start state and to the final state).  The whole text, from its first
+ * word to its last: {0, n_word, 0, n_word}. */
+struct range {
+	size_t w0, w1, start_hi, end_lo;
+};
+
+/* The grammar of the words of r (see the top of the file). */
+static fsg_model_t *grammar(struct vm_aligner *a, const struct lexicon *l, const struct range *r)
 {
-	/* states: one per word boundary, and the inner states of every
-	 * pronunciation's path */
-	size_t n_state = l->n_word + 1;
-	for (size_t k = 0; k < l->n_pron; k++)
-		n_state += l->pron[k].n - 1;
+	/* states: one per word boundary, the inner states of every
+	 * pronunciation's path, and a final state of its own when the path
+	 * may end at more than one boundary */
+	size_t n_bound = r->w1 - r->w0 + 1;
+	bool free_end = r->end_lo < r->w1;
+	size_t n_state = n_bound + free_end;
+	for (size_t i = r->w0; i < r->w1; i++)
+		for (size_t k = l->word[i].at; k < l->word[i].at + l->word[i].n; k++)
+			n_state += l->pron[k].n - 1;
 	if (n_state > INT32_MAX)
 		return NULL;
 	fsg_model_t *fsg = fsg_model_init(GRAMMAR, ps_get_logmath(a->ps), a->lw, (int32)n_state);
@@ -776,15 +805,15 @@ static fsg_model_t *grammar(struct vm_aligner *a, const struct lexicon *l)
 		snprintf(word, sizeof word, "/%s/", phones[i]);
 		wid[i] = fsg_model_word_add(fsg, word);
 	}
-	int32 next = (int32)l->n_word + 1; /* the first inner state */
-	for (size_t i = 0; i < l->n_word; i++) {
+	int32 next = (int32)(n_bound + free_end); /* the first inner state */
+	for (size_t i = r->w0; i < r->w1; i++) {
 		const struct span *w = &l->word[i];
 		for (size_t k = w->at; k < w->at + w->n; k++) {
 			const uint8_t *ph = l->ph + l->pron[k].at;
 			size_t n = l->pron[k].n;
-			int32 from = (int32)i;
+			int32 from = (int32)(i - r->w0);
 			for (size_t j = 0; j < n; j++) {
-				int32 to = j + 1 == n ? (int32)i + 1 : next++;
+				int32 to = j + 1 == n ? (int32)(i - r->w0) + 1 : next++;
 				/* probability 1: the acoustics choose between
 				 * pronunciations */
 				fsg_model_trans_add(fsg, from, to, 0, wid[ph[j]]);
@@ -792,10 +821,25 @@ static fsg_model_t *grammar(struct vm_aligner *a, const struct lexicon *l)
 			}
 		}
 	}
-	for (size_t i = 0; i <= l->n_word; i++)
+	for (size_t i = 0; i < n_bound; i++)
 		fsg_model_add_silence(fsg, "<sil>", (int32)i, SILPROB);
 	fsg->start_state = 0;
-	fsg->final_state = (int32)l->n_word;
+	fsg->final_state = (int32)(n_bound - 1);
+	if (r->start_hi > r->w0 || free_end) {
+		/* where the words end is the acoustics' choice; skipping words
+		 * at the start costs SKIP_PROB a word, so that only words the
+		 * audio lacks are skipped, not one that merely fits badly */
+		int32 skip = (int32)(logmath_log(ps_get_logmath(a->ps), SKIP_PROB) * a->lw);
+		for (size_t j = r->w0 + 1; j <= r->start_hi && j <= r->w1; j++)
+			fsg_model_null_trans_add(fsg, 0, (int32)(j - r->w0),
+						 skip * (int32)(j - r->w0));
+		if (free_end) {
+			fsg->final_state = (int32)n_bound;
+			for (size_t j = r->end_lo; j <= r->w1; j++)
+				fsg_model_null_trans_add(fsg, (int32)(j - r->w0), (int32)n_bound, 0);
+		}
+		glist_free(fsg_model_null_trans_closure(fsg, NULL));
+	}
 	return fsg;
 }
 
@@ -849,10 +893,10 @@ static int decode(struct vm_aligner *a, const int16_t *pcm, size_t n, struct seg
 	return s->n > 0;
 }
 
-static int align_grammar(struct vm_aligner *a, const struct lexicon *l, const struct beams *b,
-			 const int16_t *pcm, size_t n, struct segs *s)
+static int align_grammar(struct vm_aligner *a, const struct lexicon *l, const struct range *g,
+			 const struct beams *b, const int16_t *pcm, size_t n, struct segs *s)
 {
-	fsg_model_t *fsg = grammar(a, l);
+	fsg_model_t *fsg = grammar(a, l, g);
 	if (!fsg)
 		return -ENOMEM;
 	cmd_ln_set_float_r(a->config, "-beam", b->beam);
@@ -925,16 +969,24 @@ static int cmp_float(const void *a, const void *b)
 	return x < y ? -1 : x > y;
 }
 
-/* The share of loud frames (see LOUD_RANGE_DB) that the segments call
- * silence; -1 when no frame is loud. */
-static double silent_speech(const int16_t *pcm, size_t m, const struct segs *s)
+/* The energy of each 10 ms frame (dB re one 16-bit step) and the level
+ * above which a frame is loud (see LOUD_RANGE_DB); no frames (db NULL)
+ * for audio of less than 10.  -ENOMEM. */
+struct loudness {
+	float *db;
+	size_t nf;
+	float floor_db;
+};
+
+static int loudness_of(const int16_t *pcm, size_t m, struct loudness *L)
 {
+	*L = (struct loudness){0};
 	size_t nf = m / 160;
 	if (nf < 10)
-		return 0.0;
+		return 0;
 	float *e = malloc(2 * nf * sizeof *e);
 	if (!e)
-		return 0.0; /* only a warning is lost */
+		return -ENOMEM;
 	float *sorted = e + nf;
 	for (size_t f = 0; f < nf; f++) {
 		double acc = 0.0;
@@ -949,15 +1001,318 @@ static double silent_speech(const int16_t *pcm, size_t m, const struct segs *s)
 	float floor_db = hi - (float)LOUD_RANGE_DB;
 	floor_db = floor_db > 0.5f * (hi + lo) ? floor_db : 0.5f * (hi + lo);
 	floor_db = floor_db > (float)LOUD_MIN_DB ? floor_db : (float)LOUD_MIN_DB;
+	*L = (struct loudness){e, nf, floor_db};
+	return 0;
+}
+
+/* The share of loud frames that the segments (their frames off frames
+ * into the audio) call silence; 0 without frames, -1 when no frame is
+ * loud. */
+static double silent_speech(const struct loudness *L, const struct segs *s, int off)
+{
+	if (!L->db)
+		return 0.0;
 	size_t loud = 0, silent = 0;
 	for (size_t i = 0; i < s->n; i++)
-		for (int f = s->v[i].sf; f <= s->v[i].ef && f >= 0 && (size_t)f < nf; f++)
-			if (e[f] > floor_db) {
+		for (int f = s->v[i].sf + off; f <= s->v[i].ef + off; f++)
+			if (f >= 0 && (size_t)f < L->nf && L->db[f] > L->floor_db) {
 				loud++;
 				silent += s->v[i].ph == PH_SIL;
 			}
-	free(e);
 	return loud ? (double)silent / (double)loud : -1.0;
+}
+
+/* ------------------------------------------------------------------------
+ * Piece by piece (align.h, 4.)
+ * ------------------------------------------------------------------------ */
+
+/* Audio this long whose whole-file search failed is aligned piece by
+ * piece, when it has pauses: shorter audio gets the unpruned retry, which
+ * found every path on the short utterances of tests/test_align.c. */
+#define PIECES_MIN_S 20.0
+/* Audio this long with pauses goes piece by piece at once: the whole-file
+ * search costs more the longer the text (0.046 x real time for 62 s of
+ * bench/recognition_corpus.sh's long item, against 0.027 piece by piece,
+ * whose frames agree as well with the truth: class 0.807 against 0.796),
+ * and when it fails, both together cost 0.07-0.08 x. */
+#define PIECES_FIRST_S 40.0
+/* A pause: this many frames in a row not loud (0.3 s; a stop's closure is
+ * at most some 0.15 s), cut in its middle, so that no word is cut. */
+#define PAUSE_FRAMES 30
+/* Pieces of at least 3 s: a few words each, enough speech for the
+ * cepstral mean of the piece's own search. */
+#define PIECE_MIN_FRAMES 300
+/* A piece whose alignment calls silence more than this share of its loud
+ * frames fits badly (a right text stays below 0.05 on espeak-ng speech):
+ * its start is freed too. */
+#define PIECE_POOR 0.25
+/* Above this share even with a free start, the words found do not match
+ * the piece's speech (it is speech the text lacks): its phonemes are
+ * recognised, and its words left to the next piece. */
+#define PIECE_BAD 0.5
+/* The window of word counts around a piece's share of the text: a third of
+ * it, and at least this many words either way. */
+#define SLACK_WORDS 4
+
+struct piece {
+	size_t f0, f1; /* frames [f0, f1) of the audio */
+	size_t loud;   /* its loud frames */
+};
+
+/* The audio cut in the middle of its pauses; the number of pieces or
+ * -ENOMEM. */
+static int find_pieces(const struct loudness *L, struct piece **out)
+{
+	*out = NULL;
+	if (!L->db)
+		return 0;
+	size_t n = 0, cap = 0, last_cut = 0;
+	struct piece *pc = NULL;
+	for (size_t f = 0; f < L->nf;) {
+		if (L->db[f] > L->floor_db) {
+			f++;
+			continue;
+		}
+		size_t run = f;
+		while (f < L->nf && L->db[f] <= L->floor_db)
+			f++;
+		size_t cut = (run + f) / 2;
+		if (f - run < PAUSE_FRAMES || cut - last_cut < PIECE_MIN_FRAMES ||
+		    L->nf - cut < PIECE_MIN_FRAMES)
+			continue;
+		if (GROW(pc, n, cap) < 0) {
+			free(pc);
+			return -ENOMEM;
+		}
+		pc[n++] = (struct piece){last_cut, cut, 0};
+		last_cut = cut;
+	}
+	if (GROW(pc, n, cap) < 0) {
+		free(pc);
+		return -ENOMEM;
+	}
+	pc[n++] = (struct piece){last_cut, L->nf, 0};
+	for (size_t k = 0; k < n; k++)
+		for (size_t f = pc[k].f0; f < pc[k].f1; f++)
+			pc[k].loud += L->db[f] > L->floor_db;
+	*out = pc;
+	return n > INT32_MAX ? -ENOMEM : (int)n;
+}
+
+/* The words a search's segments spell: their phones (silence left out)
+ * parsed as words of g, from a start in [w0, start_hi] to an end in
+ * [end_lo, w1].  1 with the first such start and end, 0 when they spell
+ * none, -ENOMEM. */
+static int words_spelt(const struct lexicon *l, const struct range *g, const struct segs *s,
+		       size_t *start, size_t *end)
+{
+	size_t np = 0;
+	for (size_t i = 0; i < s->n; i++)
+		np += s->v[i].ph != PH_SIL;
+	size_t nb = g->w1 - g->w0 + 1, row = np + 1;
+	uint8_t *ph = malloc(np ? np : 1);
+	/* from[j * row + p]: 1 + the start of a parse of the phones [0, p) that
+	 * ends at boundary w0 + j; 0 for none */
+	size_t *from = calloc(nb * row, sizeof *from);
+	if (!ph || !from) {
+		free(ph);
+		free(from);
+		return -ENOMEM;
+	}
+	np = 0;
+	for (size_t i = 0; i < s->n; i++)
+		if (s->v[i].ph != PH_SIL)
+			ph[np++] = (uint8_t)s->v[i].ph;
+	for (size_t j = 0; g->w0 + j <= g->start_hi && j < nb; j++)
+		from[j * row] = g->w0 + j + 1;
+	for (size_t j = 0; j + 1 < nb; j++) {
+		const struct span *w = &l->word[g->w0 + j];
+		for (size_t p = 0; p <= np; p++) {
+			if (!from[j * row + p])
+				continue;
+			for (size_t k = w->at; k < w->at + w->n; k++) {
+				size_t len = l->pron[k].n;
+				size_t *to = &from[(j + 1) * row + p + len];
+				if (p + len <= np && !*to && !memcmp(ph + p, l->ph + l->pron[k].at, len))
+					*to = from[j * row + p];
+			}
+		}
+	}
+	int r = 0;
+	for (size_t j = g->end_lo - g->w0; j < nb && !r; j++)
+		if (from[j * row + np]) {
+			*start = from[j * row + np] - 1;
+			*end = g->w0 + j;
+			r = 1;
+		}
+	free(ph);
+	free(from);
+	return r;
+}
+
+/* The grammar of a piece whose words start in [s_lo, s_hi] and number
+ * about `want` (give or take `slack`); the last piece's end at the text's
+ * end when fixed_end. */
+static struct range piece_range(size_t s_lo, size_t s_hi, size_t want, size_t slack, size_t words,
+				bool last, bool fixed_end)
+{
+	struct range g = {s_lo, 0, s_hi, 0};
+	size_t lo = s_lo + (want > slack ? want - slack : 1);
+	size_t hi = s_hi + want + slack;
+	g.w1 = last || hi > words ? words : hi;
+	g.end_lo = fixed_end ? words : lo < g.w1 ? lo : g.w1;
+	if (g.start_hi >= g.w1)
+		g.start_hi = g.w1 - 1;
+	return g;
+}
+
+static size_t range_phones(const struct lexicon *l, const struct range *g)
+{
+	size_t n = 0;
+	for (size_t i = g->w0; i < g->w1; i++)
+		for (size_t k = l->word[i].at; k < l->word[i].at + l->word[i].n; k++)
+			n += l->pron[k].n;
+	return n;
+}
+
+/* Appends src's segments, `off` frames later, to dst. */
+static int append_segs(struct segs *dst, const struct segs *src, int off)
+{
+	for (size_t i = 0; i < src->n; i++) {
+		if (GROW(dst->v, dst->n, dst->cap) < 0)
+			return -ENOMEM;
+		struct seg g = src->v[i];
+		g.sf += off;
+		g.ef += off;
+		dst->v[dst->n++] = g;
+	}
+	return 0;
+}
+
+/* Aligns the words of l piece after piece (align.h, 4.); the segments of
+ * the whole audio in *out.  1, or -EIO / -ENOMEM. */
+static int align_pieces(struct vm_aligner *a, const struct lexicon *l, const int16_t *pcm, size_t m,
+			const struct loudness *L, const struct piece *pc, size_t n_pc,
+			struct segs *out, struct vm_align_stats *st, const struct warner *wr)
+{
+	const size_t words = l->n_word;
+	size_t loud_all = 0, last = 0;
+	for (size_t k = 0; k < n_pc; k++) {
+		loud_all += pc[k].loud;
+		if (pc[k].loud)
+			last = k;
+	}
+	struct segs cand[2] = {{0}}, *best = NULL;
+	size_t next = 0;    /* the first word no piece has placed */
+	bool synced = true; /* the previous piece's words ended at next */
+	size_t carry = 0;   /* the words of the failed pieces since then */
+	int r = 0;
+	out->n = 0;
+	st->pieces = n_pc;
+	for (size_t k = 0; k < n_pc; k++) {
+		const int16_t *x = pcm + pc[k].f0 * 160;
+		size_t nx = (k + 1 == n_pc ? m : pc[k].f1 * 160) - pc[k].f0 * 160;
+		int off = (int)pc[k].f0;
+		double t0 = (double)pc[k].f0 * FRAME_S, t1 = (double)nx / PS_RATE + t0;
+		if (!pc[k].loud || k > last) {
+			/* nothing loud: silence, and no word */
+			struct seg sil = {PH_SIL, 0, (int)(pc[k].f1 - pc[k].f0) - 1};
+			struct segs one = {&sil, 1, 1};
+			if ((r = append_segs(out, &one, off)) < 0)
+				goto done;
+			continue;
+		}
+		double share = (double)words * (double)pc[k].loud / (double)loud_all;
+		size_t want = (size_t)(share + 0.5), slack = (size_t)(share / 3) + SLACK_WORDS;
+		want = want ? want : 1;
+		best = NULL;
+		double best_sil = 2.0;
+		size_t best_start = next, best_end = next;
+		if (next < words) {
+			/* 0: the start where the last piece ended; 1: a free start
+			 * (words the audio lacks are skipped), in the unpruned
+			 * search too if no search found a path */
+			struct range tries[2] = {
+			    piece_range(next, next, want, slack, words, k == last, k == last),
+			    piece_range(next, next + carry + want + slack, want, slack, words,
+					k == last, false),
+			};
+			for (int t = synced ? 0 : 1; t < 2 && best_sil > PIECE_POOR; t++) {
+				for (int b = 0; b < 2; b++) {
+					if (b == 1 && (best || (double)range_phones(l, &tries[t]) *
+								       (double)(nx / 160) >
+								   EXHAUSTIVE_BUDGET))
+						break;
+					if (b == 1 && t == 0)
+						break; /* the free start's grammar holds it */
+					r = align_grammar(a, l, &tries[t], &search_beams[b], x, nx,
+							  &cand[t]);
+					if (r != 0)
+						break;
+				}
+				if (r < 0)
+					goto done;
+				size_t s0, s1;
+				if (r == 0 || (r = words_spelt(l, &tries[t], &cand[t], &s0, &s1)) <= 0) {
+					if (r < 0)
+						goto done;
+					continue;
+				}
+				double sil = silent_speech(L, &cand[t], off);
+				sil = sil < 0.0 ? 0.0 : sil;
+				if (sil < best_sil) {
+					best = &cand[t];
+					best_sil = sil;
+					best_start = s0;
+					best_end = s1;
+				}
+			}
+		}
+		if (best && best_sil > PIECE_BAD)
+			best = NULL; /* words that do not match: most likely not these */
+		if (best) {
+			if (best_start > next) {
+				st->words_left_out += best_start - next;
+				warn(wr,
+				     "words %zu-%zu of the text (of %zu) are not in the audio before "
+				     "%.2f s: left out",
+				     next + 1, best_start, words, t0);
+			}
+			next = best_end;
+			synced = true;
+			carry = 0;
+		} else {
+			best = &cand[0];
+			if ((r = recognise(a, x, nx, best)) < 0)
+				goto done;
+			if (r == 0) {
+				best->n = 0;
+				if ((r = GROW(best->v, best->n, best->cap)) < 0)
+					goto done;
+				best->v[best->n++] = (struct seg){PH_SIL, 0, (int)(nx / 160) - 1};
+			}
+			st->pieces_recognised++;
+			warn(wr, "no alignment of the text for %.2f-%.2f s: phonemes recognised there "
+				 "instead",
+			     t0, t1);
+			/* its words, if any, are skipped by the next piece's free
+			 * start */
+			carry += want;
+			synced = false;
+		}
+		if ((r = append_segs(out, best, off)) < 0)
+			goto done;
+	}
+	if (next < words) {
+		st->words_left_out += words - next;
+		warn(wr, "words %zu-%zu of the text (of %zu) are not in the audio: left out", next + 1,
+		     words, words);
+	}
+	r = out->n > 0;
+done:
+	free(cand[0].v);
+	free(cand[1].v);
+	return r;
 }
 
 /* ------------------------------------------------------------------------
@@ -1012,9 +1367,19 @@ int vm_align(struct vm_aligner *a, const float *x, size_t n, const char *text,
 	    .audio_s = dur,
 	};
 	struct segs s = {0};
+	struct loudness loud;
+	struct piece *pc = NULL;
+	int n_pc = 0;
+	if ((r = loudness_of(pcm, m, &loud)) < 0) {
+		free(pcm);
+		lexicon_free(&l);
+		say(why, why_len, "out of memory");
+		return r;
+	}
 	/* the frames PocketSphinx makes of m samples (25.6 ms windows every
 	 * 10 ms) */
 	size_t frames = m >= 410 ? (m - 410) / 160 + 1 : 0;
+	const struct range whole = {0, l.n_word, 0, l.n_word};
 	r = 0;
 	if (l.min_phones * MIN_FRAMES > frames) {
 		warn(&wr,
@@ -1022,9 +1387,21 @@ int vm_align(struct vm_aligner *a, const float *x, size_t n, const char *text,
 		     "recognised instead of aligned",
 		     l.min_phones, dur);
 	} else {
-		r = align_grammar(a, &l, &search_beams[0], pcm, m, &s);
+		if (dur >= PIECES_MIN_S && (n_pc = find_pieces(&loud, &pc)) < 0)
+			r = n_pc;
+		bool pieces_first = dur >= PIECES_FIRST_S && n_pc >= 2;
+		if (r == 0 && !pieces_first)
+			r = align_grammar(a, &l, &whole, &search_beams[0], pcm, m, &s);
 		st.method = VM_ALIGN_GRAMMAR;
-		if (r == 0 && (double)l.n_ph * (double)frames > EXHAUSTIVE_BUDGET) {
+		if (r == 0 && n_pc >= 2) {
+			if (!pieces_first)
+				warn(&wr,
+				     "alignment found no path through the text (beam %g): aligning "
+				     "it piece by piece, the audio cut at %d pauses",
+				     search_beams[0].beam, n_pc - 1);
+			st.method = VM_ALIGN_PIECES;
+			r = align_pieces(a, &l, pcm, m, &loud, pc, (size_t)n_pc, &s, &st, &wr);
+		} else if (r == 0 && (double)l.n_ph * (double)frames > EXHAUSTIVE_BUDGET) {
 			warn(&wr,
 			     "alignment found no path through the text (beam %g), and %zu "
 			     "phonemes over %.1f s are too many to search without pruning: "
@@ -1035,14 +1412,14 @@ int vm_align(struct vm_aligner *a, const float *x, size_t n, const char *text,
 			     "alignment found no path through the text (beam %g): retrying "
 			     "without pruning",
 			     search_beams[0].beam);
-			r = align_grammar(a, &l, &search_beams[1], pcm, m, &s);
+			r = align_grammar(a, &l, &whole, &search_beams[1], pcm, m, &s);
 			st.method = VM_ALIGN_GRAMMAR_WIDE;
 			if (r == 0)
 				warn(&wr, "alignment found no path through the text even without "
 					  "pruning: phonemes recognised instead of aligned");
 		}
 		if (r > 0) {
-			st.silence_in_speech = silent_speech(pcm, m, &s);
+			st.silence_in_speech = silent_speech(&loud, &s, 0);
 			if (st.silence_in_speech < 0.0) {
 				st.silence_in_speech = 0.0;
 				warn(&wr, "the audio has nothing louder than -60 dBFS: the "
@@ -1059,6 +1436,8 @@ int vm_align(struct vm_aligner *a, const float *x, size_t n, const char *text,
 		r = recognise(a, pcm, m, &s);
 	}
 	free(pcm);
+	free(pc);
+	free(loud.db);
 	lexicon_free(&l);
 	if (r < 0) {
 		free(s.v);

@@ -671,7 +671,7 @@ static const struct utterance {
 static void test_corpus(void **state)
 {
 	struct errors all = {0};
-	size_t methods[3] = {0};
+	size_t methods[4] = {0};
 	double audio_s = 0, cpu_s = 0;
 	for (size_t u = 0; u < N_CORPUS; u++) {
 		const struct utterance *c = &corpus[u];
@@ -839,6 +839,139 @@ static void test_deterministic(void **state)
 	speech_free(&s2);
 }
 
+/* Appends s to the take, then `pause_s` of digital silence (a pause in the
+ * reference too). */
+static void take_append(struct speech *take, const struct speech *s, double pause_s)
+{
+	double at = (double)take->n / s->rate;
+	size_t pause = (size_t)(pause_s * s->rate);
+	take->rate = s->rate;
+	take->x = realloc(take->x, (take->n + s->n + pause) * sizeof *take->x);
+	take->ph = realloc(take->ph, (take->n_ph + s->n_ph + 1) * sizeof *take->ph);
+	assert_non_null(take->x);
+	assert_non_null(take->ph);
+	memcpy(take->x + take->n, s->x, s->n * sizeof *s->x);
+	memset(take->x + take->n + s->n, 0, pause * sizeof *take->x);
+	take->n += s->n + pause;
+	for (size_t i = 0; i < s->n_ph; i++) {
+		struct ref r = s->ph[i];
+		r.start_s += at;
+		r.end_s += at;
+		take->ph[take->n_ph++] = r;
+	}
+	struct ref gap = {"_:", at + (double)s->n / s->rate, (double)take->n / s->rate, false};
+	take->ph[take->n_ph++] = gap;
+}
+
+/* The median and p90 boundary error of v against the take; prints them. */
+static void take_errors(const struct speech *take, const struct vm_recognised *v, size_t n,
+			const char *what, double *med, double *p90)
+{
+	struct unit *ru = calloc(take->n_ph, sizeof *ru), *hu = calloc(n, sizeof *hu);
+	size_t nr = units_of_ref(take, ru), nh = units_of_hyp(v, n, hu);
+	struct errors e = {0};
+	boundary_errors(ru, nr, hu, nh, &e);
+	*med = abs_quantile(&e, 0.5);
+	*p90 = abs_quantile(&e, 0.9);
+	printf("# long take, %s: %zu boundaries of %zu, median %.1f ms, p90 %.1f ms\n", what, e.n,
+	       e.ref_boundaries, 1000 * *med, 1000 * *p90);
+	free(e.e);
+	free(ru);
+	free(hu);
+}
+
+/* A long take, the first 12 lines of the corpus one after the other with
+ * 0.8 s pauses (some 52 s), aligned piece by piece: with its own text
+ * (every piece aligned, nothing left out, boundaries as good as the
+ * corpus's), with a line more in the text than in the take (its 10 words
+ * left out with a warning, every piece still aligned) and with a line less
+ * (that piece recognised, with a warning naming its span, the others
+ * aligned). */
+static void test_long_take(void **state)
+{
+	struct speech take = {0};
+	char text[4096] = "", more[4096] = "", less[4096] = "";
+	const char *extra = "Bob may pop the bubble, and mum bought a map.";
+	double line7_s = 0, line7_e = 0;
+	for (size_t u = 0; u < 12; u++) {
+		const struct utterance *c = &corpus[u];
+		struct speech s = synth(c->text, c->voice, c->wpm, c->pitch);
+		if (u == 6)
+			line7_s = (double)take.n / s.rate;
+		take_append(&take, &s, 0.8);
+		if (u == 6)
+			line7_e = (double)take.n / s.rate;
+		speech_free(&s);
+		size_t t = strlen(text), m = strlen(more), l = strlen(less);
+		snprintf(text + t, sizeof text - t, "%s%s", u ? " " : "", c->text);
+		snprintf(more + m, sizeof more - m, "%s%s%s%s", u ? " " : "", c->text,
+			 u == 5 ? " " : "", u == 5 ? extra : "");
+		if (u != 6)
+			snprintf(less + l, sizeof less - l, "%s%s", l ? " " : "", c->text);
+	}
+	NEED_ALIGNER(a, take.rate);
+	double dur = (double)take.n / take.rate;
+	assert_true(dur > 40.0);
+	const char *texts[] = {text, more, less};
+	const char *names[] = {"its text", "a line more", "a line less"};
+	for (size_t k = 0; k < 3; k++) {
+		struct warnings w = {0};
+		struct vm_recognised *v = NULL;
+		size_t n = 0;
+		char why[300] = "";
+		double t0 = now_s();
+		int r = vm_align(a, take.x, take.n, texts[k], &v, &n, on_warning, &w, why, sizeof why);
+		double dt = now_s() - t0;
+		if (r)
+			fail_msg("%s: %d %s", names[k], r, why);
+		expect_well_formed(v, n, dur);
+		struct vm_align_stats st;
+		vm_aligner_stats(a, &st);
+		printf("# long take, %s: %.1f s, %zu pieces, %zu recognised, %zu words of %zu left "
+		       "out, %.3fx real time, %zu warnings\n",
+		       names[k], dur, st.pieces, st.pieces_recognised, st.words_left_out, st.words,
+		       dt / dur, w.n);
+		if (w.n)
+			printf("%s", w.all);
+		assert_int_equal((int)st.method, (int)VM_ALIGN_PIECES);
+		assert_true(st.pieces >= 6);
+		double med, p90;
+		take_errors(&take, v, n, names[k], &med, &p90);
+		if (k < 2) {
+			assert_int_equal(st.pieces_recognised, 0);
+			assert_int_equal(st.words_left_out, k == 0 ? 0 : 10);
+			if (med > 0.040 || p90 > 0.120)
+				fail_msg("%s: boundary error: median %.1f ms, p90 %.1f ms", names[k],
+					 1000 * med, 1000 * p90);
+		}
+		/* (its text has one word out of the dictionary: "visemed") */
+		if (k == 0 && (strstr(w.all, "left out") || strstr(w.all, "recognised") ||
+			       strstr(w.all, "may not match")))
+			fail_msg("its own text: %s", w.all);
+		/* lines 1-6 have 77 words; the 10 of the line more come next */
+		if (k == 1 && !strstr(w.all, "words 78-87 of the text (of 157) are not in the audio"))
+			fail_msg("a line more: no warning for its words 78-87: %s", w.all);
+		if (k == 2) {
+			/* the missing line's piece, and at most one word of the
+			 * next line lost at the re-start */
+			assert_true(st.pieces_recognised >= 1 && st.pieces_recognised <= 2);
+			assert_true(st.words_left_out <= 2);
+			double s0, s1;
+			const char *p = strstr(w.all, "no alignment of the text for ");
+			if (!p || sscanf(p, "no alignment of the text for %lf-%lf s", &s0, &s1) != 2)
+				fail_msg("a line less: no warning with the span: %s", w.all);
+			if (s0 > line7_s + 0.5 || s1 < line7_e - 0.9)
+				fail_msg("a line less: recognised %.2f-%.2f s, the line is %.2f-%.2f s",
+					 s0, s1, line7_s, line7_e);
+			/* the other lines are aligned: as good as the corpus there */
+			if (med > 0.040)
+				fail_msg("a line less: median boundary error %.1f ms", 1000 * med);
+		}
+		free(v);
+	}
+	speech_free(&take);
+}
+
 /* A text that is not what was said: warnings, still phonemes. */
 static void test_mismatched_text(void **state)
 {
@@ -905,6 +1038,7 @@ int main(void)
 	    cmocka_unit_test(test_sample_rates),
 	    cmocka_unit_test(test_deterministic),
 	    cmocka_unit_test(test_mismatched_text),
+	    cmocka_unit_test(test_long_take),
 #endif
 	};
 	/* VM_TEST_ALIGN_ONLY=test_corpus runs one test (a glob) */

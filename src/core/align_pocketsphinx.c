@@ -1039,9 +1039,12 @@ static double silent_speech(const struct loudness *L, const struct segs *s, int 
 /* A pause: this many frames in a row not loud (0.3 s; a stop's closure is
  * at most some 0.15 s), cut in its middle, so that no word is cut. */
 #define PAUSE_FRAMES 30
-/* Pieces of at least 3 s: a few words each, enough speech for the
- * cepstral mean of the piece's own search. */
-#define PIECE_MIN_FRAMES 300
+/* Pieces of at least 1.5 s: a few words each, enough speech for the
+ * cepstral mean of the piece's own search, and short enough that a line
+ * of a take is a piece of its own where it has a pause before and after
+ * (a line the audio lacks then falls between two pieces, where a free
+ * start skips it). */
+#define PIECE_MIN_FRAMES 150
 /* A piece whose alignment calls silence more than this share of its loud
  * frames fits badly (a right text stays below 0.05 on espeak-ng speech):
  * its start is freed too. */
@@ -1050,9 +1053,17 @@ static double silent_speech(const struct loudness *L, const struct segs *s, int 
  * the piece's speech (it is speech the text lacks): its phonemes are
  * recognised, and its words left to the next piece. */
 #define PIECE_BAD 0.5
-/* The window of word counts around a piece's share of the text: a third of
- * it, and at least this many words either way. */
+/* A free start that skips words must fit well: below this share (on the
+ * long take of tests/test_align.c, the right words fit at 0-0.08, the next
+ * line's words skipped into a line the text lacks at 0.20). */
+#define PIECE_SKIP_FIT 0.15
+/* The window of word counts around a piece's share of the text (see
+ * piece_range()). */
 #define SLACK_WORDS 4
+/* A piece's result that leaves more than 0.2 s of loud frames after its
+ * last phoneme is searched again with more words, up to 4 times. */
+#define TAIL_FRAMES 20
+#define MAX_EXTEND 4
 
 struct piece {
 	size_t f0, f1; /* frames [f0, f1) of the audio */
@@ -1151,14 +1162,16 @@ static int words_spelt(const struct lexicon *l, const struct range *g, const str
 }
 
 /* The grammar of a piece whose words start in [s_lo, s_hi] and number
- * about `want` (give or take `slack`); the last piece's end at the text's
- * end when fixed_end. */
-static struct range piece_range(size_t s_lo, size_t s_hi, size_t want, size_t slack, size_t words,
-				bool last, bool fixed_end)
+ * about `want`: from half as many to twice as many and SLACK_WORDS more
+ * (speakers' rates differ by that much: espeak-ng's voices of the corpus
+ * speak 130-280 words a minute); the last piece's end at the text's end
+ * when fixed_end. */
+static struct range piece_range(size_t s_lo, size_t s_hi, size_t want, size_t words, bool last,
+				bool fixed_end)
 {
 	struct range g = {s_lo, 0, s_hi, 0};
-	size_t lo = s_lo + (want > slack ? want - slack : 1);
-	size_t hi = s_hi + want + slack;
+	size_t lo = s_lo + (want / 2 ? want / 2 : 1);
+	size_t hi = s_hi + 2 * want + SLACK_WORDS;
 	g.w1 = last || hi > words ? words : hi;
 	g.end_lo = fixed_end ? words : lo < g.w1 ? lo : g.w1;
 	if (g.start_hi >= g.w1)
@@ -1189,6 +1202,29 @@ static int append_segs(struct segs *dst, const struct segs *src, int off)
 	return 0;
 }
 
+/* One search of a piece, frames [off, ...) of the audio: its segments in
+ * *s, the words they spell, [*s0, *s1), the share of its loud frames they
+ * call silence, and its loud frames after the last phoneme.  1, 0 for no
+ * path (or one that spells no words of g), -EIO or -ENOMEM. */
+static int search_piece(struct vm_aligner *a, const struct lexicon *l, const struct range *g,
+			const struct beams *b, const int16_t *x, size_t nx, const struct loudness *L,
+			int off, struct segs *s, size_t *s0, size_t *s1, double *sil, size_t *tail)
+{
+	int r = align_grammar(a, l, g, b, x, nx, s);
+	if (r <= 0 || (r = words_spelt(l, g, s, s0, s1)) <= 0)
+		return r;
+	*sil = silent_speech(L, s, off);
+	*sil = *sil < 0.0 ? 0.0 : *sil;
+	int end = -1;
+	for (size_t i = 0; i < s->n; i++)
+		if (s->v[i].ph != PH_SIL)
+			end = s->v[i].ef;
+	*tail = 0;
+	for (size_t f = (size_t)(off + end + 1); f < (size_t)off + nx / 160 && f < L->nf; f++)
+		*tail += L->db[f] > L->floor_db;
+	return 1;
+}
+
 /* Aligns the words of l piece after piece (align.h, 4.); the segments of
  * the whole audio in *out.  1, or -EIO / -ENOMEM. */
 static int align_pieces(struct vm_aligner *a, const struct lexicon *l, const int16_t *pcm, size_t m,
@@ -1202,7 +1238,7 @@ static int align_pieces(struct vm_aligner *a, const struct lexicon *l, const int
 		if (pc[k].loud)
 			last = k;
 	}
-	struct segs cand[2] = {{0}}, *best = NULL;
+	struct segs cand[2] = {{0}}, ext = {0}, *best = NULL;
 	size_t next = 0;    /* the first word no piece has placed */
 	bool synced = true; /* the previous piece's words ended at next */
 	size_t carry = 0;   /* the words of the failed pieces since then */
@@ -1223,7 +1259,7 @@ static int align_pieces(struct vm_aligner *a, const struct lexicon *l, const int
 			continue;
 		}
 		double share = (double)words * (double)pc[k].loud / (double)loud_all;
-		size_t want = (size_t)(share + 0.5), slack = (size_t)(share / 3) + SLACK_WORDS;
+		size_t want = (size_t)(share + 0.5);
 		want = want ? want : 1;
 		best = NULL;
 		double best_sil = 2.0;
@@ -1233,33 +1269,62 @@ static int align_pieces(struct vm_aligner *a, const struct lexicon *l, const int
 			 * (words the audio lacks are skipped), in the unpruned
 			 * search too if no search found a path */
 			struct range tries[2] = {
-			    piece_range(next, next, want, slack, words, k == last, k == last),
-			    piece_range(next, next + carry + want + slack, want, slack, words,
+			    piece_range(next, next, want, words, k == last, k == last),
+			    piece_range(next, next + carry + 2 * want + SLACK_WORDS, want, words,
 					k == last, false),
 			};
 			for (int t = synced ? 0 : 1; t < 2 && best_sil > PIECE_POOR; t++) {
+				size_t s0, s1, tail;
+				double sil;
 				for (int b = 0; b < 2; b++) {
-					if (b == 1 && (best || (double)range_phones(l, &tries[t]) *
-								       (double)(nx / 160) >
-								   EXHAUSTIVE_BUDGET))
-						break;
-					if (b == 1 && t == 0)
-						break; /* the free start's grammar holds it */
-					r = align_grammar(a, l, &tries[t], &search_beams[b], x, nx,
-							  &cand[t]);
+					if (b == 1 && (t == 0 || best ||
+						       (double)range_phones(l, &tries[t]) *
+							       (double)(nx / 160) >
+							   EXHAUSTIVE_BUDGET))
+						break; /* the free start's grammar holds the fixed */
+					r = search_piece(a, l, &tries[t], &search_beams[b], x, nx, L, off,
+							 &cand[t], &s0, &s1, &sil, &tail);
 					if (r != 0)
 						break;
 				}
 				if (r < 0)
 					goto done;
-				size_t s0, s1;
-				if (r == 0 || (r = words_spelt(l, &tries[t], &cand[t], &s0, &s1)) <= 0) {
+				if (r == 0)
+					continue;
+				/* Loud frames after the last phoneme: the search
+				 * ended early and called speech silence, which the
+				 * model's silence may fit better than the words
+				 * (0.87 s of "measure of its treasure" in
+				 * tests/test_align.c's long take): at least as many
+				 * more words as that speech holds, while it helps. */
+				for (int e = 0; e < MAX_EXTEND && tail > TAIL_FRAMES &&
+						tries[t].end_lo < tries[t].w1 && s1 < tries[t].w1;
+				     e++) {
+					struct range g = tries[t];
+					size_t more = (size_t)((double)tail * (double)words /
+								   (double)loud_all +
+							       0.5);
+					more = more ? more : 1;
+					g.end_lo = s1 + more < g.w1 ? s1 + more : g.w1;
+					size_t e0, e1, etail;
+					double esil;
+					r = search_piece(a, l, &g, &search_beams[0], x, nx, L, off, &ext,
+							 &e0, &e1, &esil, &etail);
 					if (r < 0)
 						goto done;
-					continue;
+					if (r == 0 || etail >= tail)
+						break;
+					struct segs swap = cand[t];
+					cand[t] = ext;
+					ext = swap;
+					tries[t] = g;
+					s0 = e0;
+					s1 = e1;
+					sil = esil;
+					tail = etail;
 				}
-				double sil = silent_speech(L, &cand[t], off);
-				sil = sil < 0.0 ? 0.0 : sil;
+				if (s0 > next && sil > PIECE_SKIP_FIT)
+					continue; /* a skip must earn its place */
 				if (sil < best_sil) {
 					best = &cand[t];
 					best_sil = sil;
@@ -1312,6 +1377,7 @@ static int align_pieces(struct vm_aligner *a, const struct lexicon *l, const int
 done:
 	free(cand[0].v);
 	free(cand[1].v);
+	free(ext.v);
 	return r;
 }
 

@@ -22,6 +22,7 @@ import http.client
 import json
 import math
 import os
+import random
 import re
 import shutil
 import signal
@@ -906,6 +907,162 @@ def test_recognising_session_equals_render():
 
     with Daemon() as d:
         arun(main(d), timeout=60)
+
+
+def write_wav(path, pcm, rate):
+    with wave.open(path, "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(rate)
+        w.writeframes(pcm)
+
+
+def render_frames(wav):
+    """The frames of visemed render WAV --format json (recognised phonemes)."""
+    r = run("render", wav, "--format", "json", timeout=120)
+    assert r.returncode == 0, r.stderr
+    return [m for m in map(json.loads, r.stdout.splitlines()) if m["type"] == "frame"]
+
+
+def test_recognising_bad_input():
+    """Recognising sessions fed what a microphone or a careless client may
+    send, each an utterance on one connection, in turn: silence, white noise,
+    a 1-sample message, an odd-length message, speech at 8 and 48 kHz, 66 s
+    of speech sent faster than real time, a second start in the middle of an
+    utterance, a phonemes message in the middle of one.  Each gives frames
+    (equal to `visemed render` of the same audio where it is speech) or a
+    clear error, the connection stays usable, and a realtime session of
+    another client meanwhile keeps its 60 Hz."""
+    if not have_recogniser():
+        raise tap.Skip("this build has no phone recogniser")
+    bob, longer = speech("bob"), speech("longer")
+    wavs = {}
+    for rate in (8000, 48000):
+        path = os.path.join(TMP, f"bob-{rate}.wav")
+        r = subprocess.run(["sox", bob.wav, "-r", str(rate), path], capture_output=True,
+                           text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        with wave.open(path) as w:
+            wavs[rate] = (path, w.readframes(w.getnframes()))
+    long_pcm = longer.pcm * 4  # 66 s, over 60
+    long_wav = os.path.join(TMP, "longer-x4.wav")
+    write_wav(long_wav, long_pcm, longer.rate)
+    # the renders first: a subprocess in the coroutine would hold up the
+    # healthy client's reading
+    want_rate = {rate: render_frames(path) for rate, (path, _) in wavs.items()}
+    want_long = render_frames(long_wav)
+    want_bob = bob.render_recognised()
+    rng = random.Random(7)
+    noise = struct.pack("<32000h", *(rng.randint(-8000, 8000) for _ in range(32000)))
+
+    async def healthy(d, stop):
+        c = await Client.open(d.url("healthy-rt"), "healthy")
+        await utterance(c, longer, "realtime", stream=True, stop=stop)
+        await c.next("ended", timeout=40)
+        return c
+
+    async def utt(c, pcm, rate, chunk=3200, mid=None, end=True):
+        """One recognising asap utterance; its ready and frames (and ended)."""
+        await c.send(start_msg(rate, "asap", phonemes="recognize"))
+        ready = await c.next("ready")
+        first = c._cursor  # this utterance's messages follow its ready
+        assert ready.get("phonemes") == "recognize", ready
+        for i in range(0, len(pcm), chunk):
+            if mid and i >= len(pcm) // 2 and not mid.get("sent"):
+                mid["sent"] = True
+                await c.send(mid["msg"])
+            await c.send(pcm[i:i + chunk])
+        if not end:
+            return ready, None, None
+        await c.send({"type": "end"})
+        ended = await c.next("ended", timeout=120)
+        frames = [m for m in c.msgs[first:] if isinstance(m, dict) and m.get("type") == "frame"]
+        return ready, frames, ended
+
+    async def main(d):
+        h_stop = asyncio.Event()
+        h_task = asyncio.ensure_future(healthy(d, h_stop))
+        c = await Client.open(d.url("rec-bad"), "rec-bad")
+        notes = []
+
+        # silence: frames, and the mouth at rest
+        _, fr, ended = await utt(c, bytes(2 * 32000), 16000)
+        assert ended["reason"] == "end" and len(fr) == 120, (ended, len(fr))
+        opened = max(max(f["w"][1:]) for f in fr)
+        assert opened < 0.1, f"silence opens the mouth to {opened}"
+        # white noise: frames in range, whatever they show
+        _, fr, ended = await utt(c, noise, 16000)
+        assert len(fr) == 120 and all(0 <= w <= 1 for f in fr for w in f["w"]), len(fr)
+        notes.append(f"noise: {sum(max(f['w'][1:]) > 0.3 for f in fr)} of 120 frames open")
+        # one sample
+        _, fr, ended = await utt(c, b"\x10\x00", 16000)
+        assert abs(ended["duration_s"] - 1 / 16000) <= 1e-6 and len(fr) == 1, (ended, fr)
+        # an odd length: the whole samples kept, the frames as render's
+        # (the next message starts at the sample after the partial one)
+        first = len(c.msgs)
+        await c.send(start_msg(bob.rate, "asap", phonemes="recognize"))
+        await c.next("ready")
+        await c.send(bob.pcm[:1001])
+        await c.error("odd_length")
+        for i in range(1000, len(bob.pcm), 3200):
+            await c.send(bob.pcm[i:i + 3200])
+        await c.send({"type": "end"})
+        await c.next("ended", timeout=60)
+        fr = [m for m in c.msgs[first:] if isinstance(m, dict) and m.get("type") == "frame"]
+        assert len(fr) == len(want_bob), (len(fr), len(want_bob))
+        assert_same_frames(fr, want_bob, "odd length")
+        # 8 and 48 kHz, a phonemes message in the middle of the 48 kHz one:
+        # refused, nothing of the audio lost
+        for rate in (8000, 48000):
+            path, pcm = wavs[rate]
+            mid = {"msg": {"type": "phonemes", "items": [{"p": "a", "start": 0.5,
+                                                          "end": 0.6}]}} if rate == 48000 else None
+            _, fr, ended = await utt(c, pcm, rate, chunk=2 * rate // 10, mid=mid)
+            want = want_rate[rate]
+            assert len(fr) == len(want), (rate, len(fr), len(want))
+            assert_same_frames(fr, want, f"{rate} Hz")
+            assert max(max(f["w"][1:]) for f in fr) > 0.3, f"{rate} Hz: the mouth never opens"
+        # 66 s, sent as fast as the socket takes it
+        _, fr, ended = await utt(c, long_pcm, longer.rate, chunk=longer.rate)
+        want = want_long
+        assert len(fr) == len(want) and ended["reason"] == "end", (len(fr), len(want), ended)
+        assert_same_frames(fr, want, "66 s")
+        late = [f for f in fr if f["t"] > 60]
+        assert late and max(max(f["w"][1:]) for f in late) > 0.3, "the mouth after 60 s"
+        notes.append(f"66 s: {len(fr)} frames as render's")
+        # a second start in the middle: the first utterance ends (restart),
+        # the second is whole
+        first = len(c.msgs)
+        await utt(c, bob.pcm[:len(bob.pcm) // 4 * 2], bob.rate, end=False)
+        _, fr, ended = await utt(c, bob.pcm, bob.rate)
+        reasons = [m["reason"] for m in c.msgs[first:] if isinstance(m, dict) and
+                   m.get("type") == "ended"]
+        assert reasons == ["restart", "end"], reasons
+        assert_same_frames(fr, want_bob, "after a restart")
+        assert len(fr) == len(want_bob), (len(fr), len(want_bob))
+        errors = c.errors()
+        assert [e["code"] for e in errors] == ["odd_length", "unsupported"], errors
+        assert "recognises" in errors[1]["message"] and not errors[1]["fatal"], errors
+        assert not c.closed
+        await c.close()
+
+        h_stop.set()
+        h = await h_task
+        fh = h.frames()
+        assert h.sent_s < longer.duration, "the healthy session was over before the rest"
+        missing = assert_seq(fh, "the healthy session", d.loss_ok(),
+                             count=math.ceil(h.sent_s * FPS - 1e-9))
+        assert not h.errors(), h.errors()
+        gaps = intervals_ms(h.frame_times())
+        hmed = statistics.median(gaps)
+        assert abs(hmed - 1000 / FPS) <= 3.0, hmed
+        notes.append(f"the healthy session: {len(fh)} frames in order, {missing} missed "
+                     f"ticks, median interval {hmed:.2f} ms, longest {max(gaps):.0f} ms")
+        note("recognising bad input: " + "; ".join(notes))
+        await h.close()
+
+    with Daemon() as d:
+        arun(main(d), timeout=300)
 
 
 def test_burst_of_small_messages_loses_nothing():
@@ -2103,6 +2260,7 @@ TESTS = [test_http_healthz_metrics_404, test_realtime_frame_rate_and_order,
          test_utterance_right_after_start, test_missed_ticks_keep_render_frames,
          test_render_equality_both_pacings, test_whole_file_in_one_message,
          test_recognising_session_equals_render,
+         test_recognising_bad_input,
          test_burst_of_small_messages_loses_nothing,
          test_concurrent_sessions_no_crosstalk,
          test_watchers_of_one_session, test_frames_false_is_per_utterance, test_bad_input,

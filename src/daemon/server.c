@@ -551,16 +551,22 @@ static void reload(void);
 
 /* A client has stalled when something has waited for it (in our slots, in
  * libwebsockets, or in its socket, unsent because its receive window is
- * closed) and it has taken nothing (no byte acknowledged) for
- * client_max_lag_s.  Frames are written straight into the socket, so the
- * kernel's queue, not only our slots, tells whether it reads. */
+ * closed) and it has taken nothing (no byte acknowledged, no message of
+ * ours written) for client_max_lag_s.  Frames are written straight into
+ * the socket, so the kernel's queue, not only our slots, tells whether it
+ * reads.  A message written since the stall began is progress too: an
+ * asap consumer that keeps up always has the next frame waiting in our
+ * slot while its socket is empty (a recognising asap utterance of 66 s
+ * takes some 3 s to make, and its consumer was closed at 2 s). */
 static bool conn_stalled(struct conn *c, int64_t now, int64_t lag)
 {
 	bool waits = c->waiting_since_ns || lws_partial_buffered(c->wsi);
 	struct vm_sockstat st = {0};
 	if (vm_sockstat(lws_get_socket_fd(c->wsi), &st) == 0 && st.unsent)
 		waits = true;
-	if (!waits || !c->stall_since_ns || (st.unsent && st.acked != c->acked))
+	bool took = (st.unsent && st.acked != c->acked) ||
+		    c->waiting_since_ns > c->stall_since_ns; /* written since */
+	if (!waits || !c->stall_since_ns || took)
 		c->stall_since_ns = waits ? now : 0; /* nothing waits, or it took some */
 	if (st.unsent)
 		c->acked = st.acked;

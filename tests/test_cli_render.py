@@ -8,6 +8,7 @@ import io
 import json
 import math
 import os
+import random
 import shutil
 import struct
 import subprocess
@@ -708,7 +709,85 @@ def test_phonemes_from_the_audio():
     assert r.returncode == 2 and "PHONEMES and --text" in r.stderr, r.stderr
 
 
-tap.run([test_phonemes_from_the_audio, test_figure1_sequence, test_every_alphabet_same_visemes, test_textgrid_equals_jsonl,
+def test_align_bad_transcripts_and_audio():
+    """render --text and align --text on what a user may hand them: no word
+    at all (an error), words no dictionary has (espeak-ng's guesses, with a
+    warning each), a transcript of other words (a warning, still frames), a
+    5000-word transcript for 5 s of speech (recognised instead, with a
+    warning), and 5 s of silence or of white noise with a transcript
+    (frames, and for silence a warning that there is nothing to align)."""
+    text = BILABIAL_TEXT + " Five fine fish for a fair price, friend."
+    ph, header, rows, d = say(text, "say-align-bad")
+    wav = os.path.join(d, "speech.wav")
+    probe = run("align", wav, "--text", text)
+    if probe.returncode != 0 and "no phone recogniser" in probe.stderr:
+        raise tap.Skip("this build has no phone recogniser")
+    assert probe.returncode == 0 and "warning" not in probe.stderr, probe.stderr
+    with wave.open(wav) as w:
+        rate, dur = w.getframerate(), w.getnframes() / w.getframerate()
+    n_frames = len(rows)
+
+    def frames_of(r, what):
+        assert r.returncode == 0, f"{what}: exit {r.returncode}: {r.stderr}"
+        h, got = parse_csv(r.stdout)
+        assert h == header and abs(len(got) - n_frames) <= 1, (what, len(got), n_frames)
+        assert all(0.0 <= x <= 1.0 for row in got for x in row[3:]), what
+        return got
+
+    # nothing to align: an error naming the cause, for both commands
+    for t in ("", "!!! ??? ...", "-- ' --"):
+        for cmd in ("render", "align"):
+            r = run(cmd, wav, "--text", t)
+            assert r.returncode == 1 and "no word" in r.stderr and not r.stdout, (cmd, t, r)
+    # words out of the dictionary: pronounced by espeak-ng (warned), or an
+    # error naming them in a build without it
+    r = run("render", wav, "--text", "xqzv qwrtp")
+    if r.returncode == 0:
+        frames_of(r, "unknown words")
+        assert r.stderr.count("is not in the dictionary") == 2, r.stderr
+    else:
+        assert r.returncode == 1 and "xqzv" in r.stderr, r.stderr
+    # another transcript: a warning, frames all the same
+    r = run("render", wav, "--text", "The weather is fine and the sea is calm today.")
+    frames_of(r, "another transcript")
+    assert "may not match" in r.stderr, r.stderr
+    # 5000 words for 5 s: recognised instead, said so; through --text-file
+    long_text = path("5000-words.txt")
+    with open(long_text, "w") as f:
+        f.write(" ".join(["hello", "world"] * 2500) + "\n")
+    for cmd in ("render", "align"):
+        r = run(cmd, wav, "--text-file", long_text)
+        assert r.returncode == 0 and "recognised instead of aligned" in r.stderr, (cmd, r.stderr)
+        if cmd == "render":
+            frames_of(r, "5000 words")
+        else:
+            lines = [json.loads(x) for x in r.stdout.splitlines()]
+            assert lines and abs(lines[-1]["end"] - dur) < 1e-3, lines[-1:]
+    # silence and noise with a transcript
+    n = int(5 * rate)
+    write_wav(path("silence5.wav"), rate, [0] * n)
+    rng = random.Random(3)
+    noise = [rng.randint(-6000, 6000) for _ in range(n)]
+    write_wav(path("noise5.wav"), rate, noise)
+    for name in ("silence5.wav", "noise5.wav"):
+        r = run("render", path(name), "--text", text)
+        assert r.returncode == 0, (name, r.stderr)
+        h, got = parse_csv(r.stdout)
+        assert h == header and len(got) == math.ceil(5 * FPS), (name, len(got))
+        assert all(0.0 <= x <= 1.0 for row in got for x in row[3:]), name
+        a = run("align", path(name), "--text", text)
+        assert a.returncode == 0, (name, a.stderr)
+        lines = [json.loads(x) for x in a.stdout.splitlines()]
+        assert lines and lines[0]["start"] == 0 and abs(lines[-1]["end"] - 5.0) < 1e-3, name
+        assert all(b["start"] >= x["end"] - 1e-9 for x, b in zip(lines, lines[1:])), name
+        if name == "silence5.wav":
+            # (the phonemes are placed in it all the same, as align.h says)
+            assert "nothing louder than -60 dBFS" in r.stderr, r.stderr
+        print(f"# {name} with a transcript: {len(lines)} phonemes; "
+              f"{r.stderr.count('warning')} warnings")
+
+
+tap.run([test_phonemes_from_the_audio, test_align_bad_transcripts_and_audio, test_figure1_sequence, test_every_alphabet_same_visemes, test_textgrid_equals_jsonl,
          test_bilabials_close_lips_on_tts, test_arousal_monotonic_on_tts,
          test_onset_lead_and_tail, test_short_consonants_deleted, test_diphthong_split,
          test_emotions_differ, test_json_format_matches_csv,

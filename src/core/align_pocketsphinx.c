@@ -1143,9 +1143,10 @@ static int words_spelt(const struct lexicon *l, const struct range *g, const str
 				continue;
 			for (size_t k = w->at; k < w->at + w->n; k++) {
 				size_t len = l->pron[k].n;
-				size_t *to = &from[(j + 1) * row + p + len];
-				if (p + len <= np && !*to && !memcmp(ph + p, l->ph + l->pron[k].at, len))
-					*to = from[j * row + p];
+				if (p + len > np || from[(j + 1) * row + p + len] ||
+				    memcmp(ph + p, l->ph + l->pron[k].at, len))
+					continue;
+				from[(j + 1) * row + p + len] = from[j * row + p];
 			}
 		}
 	}

@@ -1046,9 +1046,11 @@ static double silent_speech(const struct loudness *L, const struct segs *s, int 
  * start skips it). */
 #define PIECE_MIN_FRAMES 150
 /* A piece whose alignment calls silence more than this share of its loud
- * frames fits badly (a right text stays below 0.05 on espeak-ng speech):
- * its start is freed too. */
-#define PIECE_POOR 0.25
+ * frames may have the wrong words (the right ones stay below 0.09 on the
+ * long takes of tests/test_align.c and bench/recognition_corpus.sh; the
+ * take's fifth line given the next line's words came out at 0.18): its
+ * start is freed too, and the better fit of the two kept. */
+#define PIECE_POOR 0.10
 /* Above this share even with a free start, the words found do not match
  * the piece's speech (it is speech the text lacks): its phonemes are
  * recognised, and its words left to the next piece. */

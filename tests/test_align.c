@@ -886,7 +886,8 @@ static void take_errors(const struct speech *take, const struct vm_recognised *v
  * corpus's), with a line more in the text than in the take (its 10 words
  * left out with a warning, every piece still aligned) and with a line less
  * (that piece recognised, with a warning naming its span, the others
- * aligned). */
+ * aligned); its first seven lines (29 s) with the line more, where the
+ * whole-file search fails first. */
 static void test_long_take(void **state)
 {
 	struct speech take = {0};
@@ -969,6 +970,40 @@ static void test_long_take(void **state)
 		}
 		free(v);
 	}
+	/* The first seven lines, 29 s, with the line more: under 40 s the
+	 * whole-file search comes first; it finds no path, and the pieces
+	 * leave the line out as above. */
+	size_t cut = 0;
+	for (size_t i = 0; i < take.n_ph; i++)
+		if (take.ph[i].start_s < line7_e)
+			cut = i + 1;
+	take.n = (size_t)(line7_e * take.rate + 0.5);
+	take.n_ph = cut;
+	char *p7 = strstr(more, corpus[7].text);
+	assert_non_null(p7);
+	p7[-1] = '\0';
+	struct warnings w = {0};
+	struct vm_recognised *v = NULL;
+	size_t n = 0;
+	char why[300] = "";
+	if (vm_align(a, take.x, take.n, more, &v, &n, on_warning, &w, why, sizeof why))
+		fail_msg("seven lines: %s", why);
+	expect_well_formed(v, n, line7_e);
+	struct vm_align_stats st;
+	vm_aligner_stats(a, &st);
+	printf("# seven lines and a line more: %.1f s, method %d, %zu pieces, %zu words left out\n%s",
+	       line7_e, (int)st.method, st.pieces, st.words_left_out, w.all);
+	assert_int_equal((int)st.method, (int)VM_ALIGN_PIECES);
+	assert_non_null(strstr(w.all, "found no path through the text (beam 1e-300): aligning it "
+				      "piece by piece"));
+	assert_int_equal(st.words_left_out, 10);
+	assert_int_equal(st.pieces_recognised, 0);
+	double med, p90;
+	take_errors(&take, v, n, "seven lines and a line more", &med, &p90);
+	if (med > 0.040 || p90 > 0.120)
+		fail_msg("seven lines: boundary error: median %.1f ms, p90 %.1f ms", 1000 * med,
+			 1000 * p90);
+	free(v);
 	speech_free(&take);
 }
 

@@ -53,7 +53,8 @@
  * utterances, 65 s, voices en-us, en, en+f3, en+m3 at 130-260 words a
  * minute): against espeak-ng's own phoneme events, a median boundary error
  * of 9 ms and a 90th percentile of 25 ms; 0.02-0.03 x real time on one
- * core (0.06 for 96 s in one call); the same at 8-48 kHz.  The model and
+ * core (0.06 for 96 s in one call; a 62 s take piece by piece 0.027,
+ * docs/BENCHMARKS.md "Long takes"); the same at 8-48 kHz.  The model and
  * the dictionary take about 0.3 s and 40 MB to load.  Allocation and I/O
  * happen everywhere here: nothing is [RT].
  *

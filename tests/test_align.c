@@ -839,6 +839,16 @@ static void test_deterministic(void **state)
 	speech_free(&s2);
 }
 
+/* The warnings as TAP comments, a line each. */
+static void print_warnings(const struct warnings *w)
+{
+	for (const char *p = w->all; *p;) {
+		size_t len = strcspn(p, "\n");
+		printf("#   %.*s\n", (int)len, p);
+		p += len + (p[len] == '\n');
+	}
+}
+
 /* Appends s to the take, then `pause_s` of digital silence (a pause in the
  * reference too). */
 static void take_append(struct speech *take, const struct speech *s, double pause_s)
@@ -932,8 +942,7 @@ static void test_long_take(void **state)
 		       "out, %.3fx real time, %zu warnings\n",
 		       names[k], dur, st.pieces, st.pieces_recognised, st.words_left_out, st.words,
 		       dt / dur, w.n);
-		if (w.n)
-			printf("%s", w.all);
+		print_warnings(&w);
 		assert_int_equal((int)st.method, (int)VM_ALIGN_PIECES);
 		assert_true(st.pieces >= 6);
 		double med, p90;
@@ -991,8 +1000,9 @@ static void test_long_take(void **state)
 	expect_well_formed(v, n, line7_e);
 	struct vm_align_stats st;
 	vm_aligner_stats(a, &st);
-	printf("# seven lines and a line more: %.1f s, method %d, %zu pieces, %zu words left out\n%s",
-	       line7_e, (int)st.method, st.pieces, st.words_left_out, w.all);
+	printf("# seven lines and a line more: %.1f s, method %d, %zu pieces, %zu words left out\n",
+	       line7_e, (int)st.method, st.pieces, st.words_left_out);
+	print_warnings(&w);
 	assert_int_equal((int)st.method, (int)VM_ALIGN_PIECES);
 	assert_non_null(strstr(w.all, "found no path through the text (beam 1e-300): aligning it "
 				      "piece by piece"));

@@ -956,8 +956,15 @@ def test_recognising_bad_input():
     noise = struct.pack("<32000h", *(rng.randint(-8000, 8000) for _ in range(32000)))
 
     async def healthy(d, stop):
+        """A realtime producer of speech (its 16.6 s over and over) until
+        stop is set: the battery's pace depends on the machine's load."""
         c = await Client.open(d.url("healthy-rt"), "healthy")
-        await utterance(c, longer, "realtime", stream=True, stop=stop)
+        await c.send(start_msg(longer.rate, "realtime"))
+        await c.next("ready")
+        await c.send({"type": "phonemes", "alphabet": "espeak", "items": longer.items[:40]})
+        c.sent_s = await send_audio(c, longer.pcm * 12, longer.rate, True, stop=stop) / 2 / \
+            longer.rate
+        await c.send({"type": "end"})
         await c.next("ended", timeout=40)
         return c
 
@@ -1049,7 +1056,7 @@ def test_recognising_bad_input():
         h_stop.set()
         h = await h_task
         fh = h.frames()
-        assert h.sent_s < longer.duration, "the healthy session was over before the rest"
+        assert h.sent_s < 12 * longer.duration, "the healthy session was over before the rest"
         missing = assert_seq(fh, "the healthy session", d.loss_ok(),
                              count=math.ceil(h.sent_s * FPS - 1e-9))
         assert not h.errors(), h.errors()

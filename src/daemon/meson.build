@@ -15,10 +15,29 @@
 # -Dportable=true keeps to POSIX and libwebsockets (no timerfd, signalfd,
 # io_uring, SIOCOUTQNSD, prctl), as macOS and the BSDs have.
 daemon_inc = include_directories('.')
+# The preview page (web/) and the JavaScript client it uses, compiled in
+# like the model (scripts/embed.py) and served at GET / (web.c).
+web_files = {
+  'index_html': '../../web/index.html',
+  'preview_css': '../../web/preview.css',
+  'preview_js': '../../web/preview.js',
+  'face_js': '../../web/face.js',
+  'plot_js': '../../web/plot.js',
+  'audio_js': '../../web/audio.js',
+  'mic_worklet_js': '../../web/mic-worklet.js',
+  'visemed_js': '../../clients/js/visemed.js',
+}
+web_c = []
+foreach name, src : web_files
+  web_c += custom_target('web-' + name,
+    input: files(src),
+    output: 'web_' + name + '.c',
+    command: [python, files('../../scripts/embed.py'), 'vm_web_' + name, '@INPUT@', '@OUTPUT@'])
+endforeach
 if lws_dep.found()
   linux = host_machine.system() == 'linux' and not get_option('portable')
   daemon_sources = files('server.c', 'server_config.c', 'auth.c', 'tls.c', 'watch.c', 'loop.c',
-    'loop_poll.c', 'notify.c', 'sink.c', 'sink_vtubestudio.c')
+    'loop_poll.c', 'notify.c', 'sink.c', 'sink_vtubestudio.c', 'web.c') + web_c
   daemon_args = ['-DVM_HAVE_DAEMON=1']
   daemon_deps = [session_dep, lws_dep, dependency('openssl'), cjson_dep]
   if linux

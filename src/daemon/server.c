@@ -23,6 +23,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <cjson/cJSON.h>
 #include <libwebsockets.h>
 
 #include "auth.h"
@@ -40,6 +41,7 @@
 #include "tls.h"
 #include "visemed/encode.h"
 #include "watch.h"
+#include "web.h"
 #include "capture.h"
 
 #define NS 1000000000LL
@@ -85,6 +87,7 @@ struct conn {
 	/* HTTP */
 	char *http_body;
 	size_t http_len;
+	bool http_static; /* http_body is a compiled-in file (web.h): not freed */
 };
 
 struct server {
@@ -573,7 +576,8 @@ static void conn_destroy(struct conn *c)
 	for (int i = 0; i < CTRL_SLOTS; i++)
 		free(c->ctrl[i]);
 	free(c->rx);
-	free(c->http_body);
+	if (!c->http_static)
+		free(c->http_body);
 	c->frame = NULL;
 	c->rx = NULL;
 	c->http_body = NULL;
@@ -806,13 +810,58 @@ static int metrics_refused(struct lws *wsi)
 	return status ? status : (g.roles & VM_ROLE_METRICS) ? 0 : HTTP_STATUS_FORBIDDEN;
 }
 
+/* GET /v1/sessions: the live sessions a preview may join, as JSON
+ * {"sessions": [{"id", "clients", "started", "recognising"}]}.  With tokens:
+ * 401 without a valid one, 403 with one that may neither watch nor produce,
+ * and only the sessions its globs allow.  NULL when out of memory; *status
+ * is set. */
+static char *sessions_json(struct lws *wsi, int *status)
+{
+	struct vm_grant g;
+	*status = request_grant(wsi, false, &g);
+	if (!*status && !(g.roles & (VM_ROLE_WATCH | VM_ROLE_PRODUCE)))
+		*status = HTTP_STATUS_FORBIDDEN;
+	if (*status)
+		return strdup(refusal(*status));
+	*status = HTTP_STATUS_OK;
+	cJSON *root = cJSON_CreateObject(), *list = cJSON_AddArrayToObject(root, "sessions");
+	for (size_t i = 0; list && i < srv.n_sessions; i++) {
+		const struct vm_session *s = srv.sessions[i];
+		if (!vm_auth_session_allowed(srv.cfg.auth, &g, vm_session_id(s)))
+			continue;
+		cJSON *o = cJSON_CreateObject();
+		if (!o)
+			break;
+		cJSON_AddStringToObject(o, "id", vm_session_id(s));
+		cJSON_AddNumberToObject(o, "clients", (double)vm_session_clients(s));
+		cJSON_AddBoolToObject(o, "started", vm_session_claimed(s));
+		cJSON_AddBoolToObject(o, "recognising", vm_session_recognising(s));
+		cJSON_AddItemToArray(list, o);
+	}
+	char *text = list ? cJSON_PrintUnformatted(root) : NULL;
+	cJSON_Delete(root);
+	if (!text)
+		return NULL;
+	char *out = malloc(strlen(text) + 2); /* with a newline, and our free() */
+	if (out)
+		sprintf(out, "%s\n", text);
+	cJSON_free(text);
+	return out;
+}
+
 static int http_request(struct conn *c, struct lws *wsi, const char *uri)
 {
 	memset(c, 0, sizeof *c);
 	c->is_http = true;
 	int status = HTTP_STATUS_OK, refused = !strcmp(uri, "/metrics") ? metrics_refused(wsi) : 0;
 	const char *type = "text/plain; charset=utf-8";
-	if (!strcmp(uri, "/healthz")) {
+	const struct vm_web_file *file = vm_web_find(uri);
+	if (file) { /* the preview page (web/): compiled in, never needs a token */
+		c->http_body = (char *)file->body;
+		c->http_len = file->len;
+		c->http_static = true;
+		type = file->type;
+	} else if (!strcmp(uri, "/healthz")) {
 		c->http_body = strdup(srv.stopping ? "stopping\n" : "ok\n");
 		if (srv.stopping)
 			status = HTTP_STATUS_SERVICE_UNAVAILABLE;
@@ -828,22 +877,40 @@ static int http_request(struct conn *c, struct lws *wsi, const char *uri)
 			c->http_body = NULL;
 		}
 		type = "text/plain; version=0.0.4; charset=utf-8";
+	} else if (!strcmp(uri, "/v1/sessions")) {
+		c->http_body = sessions_json(wsi, &status);
+		if (status == HTTP_STATUS_OK)
+			type = "application/json";
 	} else {
-		c->http_body = strdup("not found: visemed serves /healthz, /metrics and "
-				      "WebSocket sessions at /v1/sessions/{id}\n");
+		c->http_body = strdup("not found: visemed serves its preview page at /, /healthz, "
+				      "/metrics, /v1/sessions and WebSocket sessions at "
+				      "/v1/sessions/{id}\n");
 		status = HTTP_STATUS_NOT_FOUND;
 	}
 	if (!c->http_body)
 		return -1;
-	c->http_len = strlen(c->http_body);
-	unsigned char hdr[LWS_PRE + 512], *start = hdr + LWS_PRE, *p = start,
-					  *end = hdr + sizeof hdr - 1;
-	static const char challenge[] = "Bearer realm=\"visemed\"";
+	if (!c->http_static)
+		c->http_len = strlen(c->http_body);
+	unsigned char hdr[LWS_PRE + 2048], *start = hdr + LWS_PRE, *p = start,
+					   *end = hdr + sizeof hdr - 1;
+	static const char challenge[] = "Bearer realm=\"visemed\"", nosniff[] = "nosniff",
+			  no_cache[] = "no-cache";
+	char csp[1400], host[320];
+	if (c->http_static)
+		vm_web_csp(header(wsi, WSI_TOKEN_HOST, host, sizeof host), csp, sizeof csp);
 	if (lws_add_http_common_headers(wsi, (unsigned int)status, type, c->http_len, &p, end) ||
 	    (status == HTTP_STATUS_UNAUTHORIZED &&
 	     lws_add_http_header_by_token(wsi, WSI_TOKEN_HTTP_WWW_AUTHENTICATE,
 					  (const unsigned char *)challenge, sizeof challenge - 1, &p,
 					  end)) ||
+	    lws_add_http_header_by_name(wsi, (const unsigned char *)"x-content-type-options:",
+					(const unsigned char *)nosniff, sizeof nosniff - 1, &p, end) ||
+	    (c->http_static &&
+	     (lws_add_http_header_by_name(wsi, (const unsigned char *)"content-security-policy:",
+					  (const unsigned char *)csp, (int)strlen(csp), &p, end) ||
+	      lws_add_http_header_by_token(wsi, WSI_TOKEN_HTTP_CACHE_CONTROL,
+					   (const unsigned char *)no_cache, sizeof no_cache - 1,
+					   &p, end))) ||
 	    lws_finalize_write_http_header(wsi, start, &p, end))
 		return -1;
 	lws_callback_on_writable(wsi);
@@ -860,7 +927,8 @@ static int http_writable(struct conn *c, struct lws *wsi)
 	memcpy(buf + LWS_PRE, c->http_body, c->http_len);
 	int n = lws_write(wsi, buf + LWS_PRE, c->http_len, LWS_WRITE_HTTP_FINAL);
 	free(buf);
-	free(c->http_body);
+	if (!c->http_static)
+		free(c->http_body);
 	c->http_body = NULL;
 	if (n < (int)c->http_len)
 		return -1;
@@ -1081,7 +1149,8 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 		return http_writable(c, wsi);
 	case LWS_CALLBACK_CLOSED_HTTP:
 		if (c && c->is_http) {
-			free(c->http_body);
+			if (!c->http_static)
+				free(c->http_body);
 			c->http_body = NULL;
 		}
 		break;

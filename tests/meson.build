@@ -80,6 +80,19 @@ if lws_dep.found()
   # server of its published API.
   test('sinks', python, args: [files('test_sinks.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # The JavaScript client (clients/js) with node's own test runner, and the
+  # preview page in headless Chromium over the DevTools protocol; each is
+  # skipped where its program is missing.
+  node = find_program('node', 'nodejs', required: false)
+  if node.found()
+    test('js-client', node, args: ['--test', '--test-reporter=tap', files('js/client.test.mjs')],
+      env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  else
+    test('js-client', python, args: [files('skip.py'), 'node (Debian nodejs) is not installed'],
+      protocol: 'tap')
+  endif
+  test('preview', python, args: [files('test_preview.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Tokens, Origins and TLS (certificates made with the openssl command).
   test('security', python, args: [files('test_security.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

@@ -91,6 +91,8 @@ if lws_dep.found()
     test('js-client', python, args: [files('skip.py'), 'node (Debian nodejs) is not installed'],
       protocol: 'tap')
   endif
+  test('py-client', python, args: [files('test_py_client.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 120)
   test('preview', python, args: [files('test_preview.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Tokens, Origins and TLS (certificates made with the openssl command).

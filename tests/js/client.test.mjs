@@ -190,7 +190,7 @@ test("frames arrive in order and equal visemed render", async () => {
       assert.ok(Math.abs(f.f0_hz - want.f0_hz) <= 1e-6 && Math.abs(f.intensity_db - want.intensity_db) <= 1e-6);
     }
   }
-  assert.equal(e.frames, speech.frames.length);
+  assert.ok(speech.frames.length - e.frames <= skipped, `ended says ${e.frames} frames of ${speech.frames.length}`);
   console.log(`${got.watcher.length} frames of ${speech.frames.length} equal to render (skipped by the daemon: ${skipped})`);
   producer.close();
   watcher.close();

@@ -278,7 +278,8 @@ def test_http_healthz_metrics_404():
         t2 = d.metrics().get("visemed_ticks_total", 0)
         note(f"pacing ticks in 0.5 s: {t2 - t1:.0f} (4 x 60 Hz = 120)")
         assert t2 - t1 > 30, (t1, t2)
-        for path in ["/nope", "/", "/v1/sessions/x", "/healthz/more", "/metricsx"]:
+        # (/ is the preview page: docs/CLIENTS.md, tests/js/client.test.mjs)
+        for path in ["/nope", "/v1/sessions/x", "/healthz/more", "/metricsx", "/preview.jsx"]:
             status, body, _ = d.http(path)
             assert status == 404, (path, status)
             assert body.strip(), path

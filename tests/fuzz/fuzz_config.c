@@ -27,6 +27,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 			fprintf(stderr, "fuzz: a reason that does not name the file: %s\n", why);
 			abort();
 		}
+		vm_server_config_destroy(&c); /* a refusal keeps nothing: a no-op */
 		return 0;
 	}
 	terminated(c.address, sizeof c.address);
@@ -44,5 +45,6 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 		fprintf(stderr, "fuzz: a value out of range was accepted\n");
 		abort();
 	}
+	vm_server_config_destroy(&c); /* the auth object an accepted file made */
 	return 0;
 }

@@ -57,6 +57,7 @@ struct vm_ready_info {
 	double fps;
 	double lookahead_s;
 	const char *session;   /* optional */
+	const char *instance;  /* optional: the daemon's name (its "instance") */
 	const char *pacing;    /* optional: "realtime" or "asap" */
 	double sample_rate_hz; /* optional */
 	const char *phonemes;  /* optional: "recognize" when found in the audio */

@@ -130,6 +130,12 @@ int vm_pipeline_ready_json_output(const struct vm_pipeline *p, const char *sessi
 				  const char *pacing, const struct vm_retarget *output, char *buf,
 				  size_t cap);
 
+/* What those messages say, for a caller that adds to it (the daemon's
+ * instance name) before vm_encode_ready(). */
+struct vm_ready_info;
+void vm_pipeline_ready_info(const struct vm_pipeline *p, const char *session, const char *pacing,
+			    const struct vm_retarget *output, struct vm_ready_info *out);
+
 /* The settings of the current utterance, and its parts (borrowed: valid
  * until the next restart or free). */
 const struct vm_pipeline_config *vm_pipeline_config(const struct vm_pipeline *p);

@@ -244,6 +244,11 @@ int vm_encode_ready(char *buf, size_t cap, const struct vm_ready_info *r)
 		put_escaped(&o, r->session);
 		PUT(&o, "\",");
 	}
+	if (r->instance) {
+		PUT(&o, "\"instance\":\"");
+		put_escaped(&o, r->instance);
+		PUT(&o, "\",");
+	}
 	/* the default set says nothing more than the model's names */
 	const struct vm_retarget *out = r->output;
 	if (out && !strcmp(vm_retarget_set_name(out), VM_RETARGET_DEFAULT))

@@ -377,11 +377,10 @@ int vm_pipeline_ready_json(const struct vm_pipeline *p, const char *session, con
 	return vm_pipeline_ready_json_output(p, session, pacing, NULL, buf, cap);
 }
 
-int vm_pipeline_ready_json_output(const struct vm_pipeline *p, const char *session,
-				  const char *pacing, const struct vm_retarget *output, char *buf,
-				  size_t cap)
+void vm_pipeline_ready_info(const struct vm_pipeline *p, const char *session, const char *pacing,
+			    const struct vm_retarget *output, struct vm_ready_info *out)
 {
-	struct vm_ready_info r = {
+	*out = (struct vm_ready_info){
 		.model = p->cfg.model,
 		.output = output,
 		.fps = p->cfg.fps,
@@ -391,6 +390,14 @@ int vm_pipeline_ready_json_output(const struct vm_pipeline *p, const char *sessi
 		.sample_rate_hz = session ? p->cfg.sample_rate_hz : 0.0,
 		.phonemes = p->cfg.recognise ? "recognize" : NULL,
 	};
+}
+
+int vm_pipeline_ready_json_output(const struct vm_pipeline *p, const char *session,
+				  const char *pacing, const struct vm_retarget *output, char *buf,
+				  size_t cap)
+{
+	struct vm_ready_info r;
+	vm_pipeline_ready_info(p, session, pacing, output, &r);
 	return vm_encode_ready(buf, cap, &r);
 }
 

@@ -5,8 +5,9 @@
  * Everything runs on the main thread inside the event loop (loop.h): the
  * pacing clock (clock.h) ticks at 4 x fps on a CLOCK_MONOTONIC grid, and each
  * tick sends the frames that are due, analyses what came in and checks for
- * stalled clients; SIGTERM, SIGINT and SIGHUP arrive as calls from the loop
- * too (signals.h).  The back ends behind those interfaces, and the io_uring
+ * stalled clients; SIGTERM, SIGINT, SIGQUIT and SIGHUP arrive as calls from
+ * the loop too (signals.h).  SIGQUIT and POST /drain drain the daemon (see
+ * "drain" below): what runs may finish, nothing new starts.  The back ends behind those interfaces, and the io_uring
  * batch, are chosen in start_backends() and in src/daemon/meson.build.
  * Outgoing data per connection: a one-frame slot (latest frame wins) and a
  * short queue of control messages, all preallocated when it connects; a
@@ -75,6 +76,7 @@ struct conn {
 	int ctrl_head, ctrl_n;
 	int64_t waiting_since_ns; /* oldest unsent message; 0 = nothing waits */
 	bool close_after;         /* close once the queue is written */
+	bool going_away;          /* ... with 1001: the daemon drained */
 	int64_t stall_since_ns;   /* data has waited, untaken, since (check_stalled) */
 	uint64_t acked;           /* bytes its peer had acknowledged then */
 	bool closing;
@@ -107,6 +109,9 @@ struct server {
 	int64_t next_expiry_check_ns;
 	bool stopping;
 	int64_t stop_deadline_ns;
+	bool draining;             /* SIGQUIT or POST /drain; stopping follows */
+	size_t http_open;          /* HTTP connections (a drain answers them all) */
+	int64_t drain_deadline_ns; /* then running utterances are cut */
 	int exit_code;
 	struct vm_notify *notify;
 	struct vm_sendq *sendq; /* NULL: each frame through lws_write() */
@@ -309,6 +314,11 @@ static int conn_writable(struct conn *c)
 		len = c->frame_len;
 		frame = true;
 	} else {
+		if (c->close_after && c->going_away) {
+			lws_close_reason(c->wsi, LWS_CLOSE_STATUS_GOINGAWAY, (unsigned char *)"drained",
+					 7);
+			return -1;
+		}
 		if (c->close_after) {
 			lws_close_reason(c->wsi, LWS_CLOSE_STATUS_POLICY_VIOLATION, NULL, 0);
 			return -1;
@@ -366,6 +376,7 @@ static struct vm_session_config session_config(void)
 		.idle_timeout_s = srv.cfg.session_idle_timeout_s,
 		.log_lines_per_s = srv.cfg.log_lines_per_s,
 		.recognise_method = srv.cfg.recogniser,
+		.instance = srv.cfg.instance,
 	};
 }
 
@@ -720,6 +731,11 @@ static void on_established(struct conn *c, struct lws *wsi)
 			   "connect to /v1/sessions/{id}, id of 1-64 characters A-Za-z0-9_.-");
 		return;
 	}
+	if (srv.draining && !find_session(id)) { /* its running sessions may still be watched */
+		send_fatal(c, VM_ERR_DRAINING, "the daemon is draining and takes no new session: "
+					       "connect again, the balancer sends you to another");
+		return;
+	}
 	if (!conn_may_use(c, wsi, id) || check_connection_limits(c) < 0)
 		return;
 	int64_t now = now_ns();
@@ -806,19 +822,59 @@ static int metrics_refused(struct lws *wsi)
 	return status ? status : (g.roles & VM_ROLE_METRICS) ? 0 : HTTP_STATUS_FORBIDDEN;
 }
 
+static void begin_drain(const char *by);
+static void drain_step(int64_t now);
+
+/* /readyz: may a balancer send this daemon new sessions?  NULL: yes; else
+ * why not, in buf. */
+static const char *not_ready(char *buf, size_t cap)
+{
+	size_t n = srv.n_sessions - (srv.capture_session != NULL);
+	if (srv.stopping)
+		return "stopping";
+	if (srv.draining)
+		return "draining";
+	if (n >= srv.cfg.max_sessions) {
+		snprintf(buf, cap, "full: %zu sessions (limits.max_sessions)", n);
+		return buf;
+	}
+	if (srv.capture && !srv.capture_was_up)
+		return "capture down: no audio from the capture device";
+	return NULL;
+}
+
 static int http_request(struct conn *c, struct lws *wsi, const char *uri)
 {
+	if (!c->is_http) /* its first request (libwebsockets zeroes c) */
+		srv.http_open++;
 	memset(c, 0, sizeof *c);
 	c->is_http = true;
-	int status = HTTP_STATUS_OK, refused = !strcmp(uri, "/metrics") ? metrics_refused(wsi) : 0;
+	bool post = lws_hdr_total_length(wsi, WSI_TOKEN_POST_URI) > 0;
+	bool guarded = !strcmp(uri, "/metrics") || !strcmp(uri, "/drain");
+	int status = HTTP_STATUS_OK, refused = guarded ? metrics_refused(wsi) : 0;
 	const char *type = "text/plain; charset=utf-8";
-	if (!strcmp(uri, "/healthz")) {
-		c->http_body = strdup(srv.stopping ? "stopping\n" : "ok\n");
-		if (srv.stopping)
+	char why[160];
+	const char *busy;
+	if (!strcmp(uri, "/healthz") || !strcmp(uri, "/readyz")) {
+		/* /healthz: live (the loop answers), but not while leaving;
+		 * /readyz: new sessions are welcome */
+		char full[96];
+		busy = uri[1] == 'r' ? not_ready(full, sizeof full)
+		       : srv.stopping ? "stopping" : srv.draining ? "draining" : NULL;
+		snprintf(why, sizeof why, "%s\n", busy ? busy : uri[1] == 'r' ? "ready" : "ok");
+		c->http_body = strdup(why);
+		if (busy)
 			status = HTTP_STATUS_SERVICE_UNAVAILABLE;
 	} else if (refused) {
 		status = refused;
 		c->http_body = strdup(refusal(status));
+	} else if (!strcmp(uri, "/drain") && !post) {
+		status = HTTP_STATUS_METHOD_NOT_ALLOWED;
+		c->http_body = strdup("method not allowed: POST /drain drains the daemon\n");
+	} else if (!strcmp(uri, "/drain")) {
+		begin_drain("POST /drain");
+		status = 202; /* Accepted: the drain has begun */
+		c->http_body = strdup(srv.stopping ? "stopping\n" : "draining\n");
 	} else if (!strcmp(uri, "/metrics")) {
 		size_t cap = 16384;
 		c->http_body = malloc(cap);
@@ -829,8 +885,8 @@ static int http_request(struct conn *c, struct lws *wsi, const char *uri)
 		}
 		type = "text/plain; version=0.0.4; charset=utf-8";
 	} else {
-		c->http_body = strdup("not found: visemed serves /healthz, /metrics and "
-				      "WebSocket sessions at /v1/sessions/{id}\n");
+		c->http_body = strdup("not found: visemed serves /healthz, /readyz, /metrics, "
+				      "POST /drain and WebSocket sessions at /v1/sessions/{id}\n");
 		status = HTTP_STATUS_NOT_FOUND;
 	}
 	if (!c->http_body)
@@ -1017,12 +1073,15 @@ static void on_tick(uint64_t expirations, void *arg)
 		srv.next_expiry_check_ns = t0 + NS / 4;
 		drop_expired_sessions(t0);
 	}
+	drain_step(t0);
 	vm_notify_watchdog(srv.notify, t0);
 	double dt = (double)(now_ns() - t0) / NS;
 	vm_metrics.tick_seconds_sum += dt;
 	if (dt > vm_metrics.tick_seconds_max)
 		vm_metrics.tick_seconds_max = dt;
-	if (srv.stopping && (srv.conns == NULL || t0 > srv.stop_deadline_ns))
+	/* a drain's end waits for HTTP answers too (POST /drain's own) */
+	bool gone = srv.conns == NULL && (!srv.draining || !srv.http_open);
+	if (srv.stopping && (gone || t0 > srv.stop_deadline_ns))
 		stop_loop();
 }
 
@@ -1043,11 +1102,74 @@ static void begin_shutdown(void)
 	}
 }
 
+/* ---- drain ----
+ *
+ * SIGQUIT or POST /drain: a daemon leaving a balancer's pool.  /healthz and
+ * /readyz say 503 "draining" at once, so that the balancer sends new
+ * sessions elsewhere; a new session or a new `start` gets the fatal error
+ * draining (its client connects again and lands on another daemon).  The
+ * utterances running go on to their `ended`; when none is left, or after
+ * drain_timeout_s (those still running are cut: `ended` with reason
+ * drain_timeout), every connection gets its queued messages, then close
+ * 1001, and the daemon exits 0.  SIGTERM meanwhile stops it at once. */
+
+static bool utterances_running(void)
+{
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		if (srv.sessions[i] != srv.capture_session && vm_session_speaking(srv.sessions[i]))
+			return true;
+	return false;
+}
+
+static void begin_drain(const char *by)
+{
+	if (srv.draining || srv.stopping)
+		return;
+	srv.draining = true;
+	vm_metrics.draining = 1;
+	srv.drain_deadline_ns = now_ns() + (int64_t)(srv.cfg.drain_timeout_s * NS);
+	for (size_t i = 0; i < srv.n_sessions; i++)
+		vm_session_drain(srv.sessions[i]);
+	vm_notify_stopping(srv.notify);
+	fprintf(stderr, "visemed: draining (%s): no new sessions or utterances; the running "
+			"ones may finish within %g s (drain_timeout_s)\n",
+		by, srv.cfg.drain_timeout_s);
+}
+
+/* From the tick: once nothing runs (or time is up), the last messages, 1001
+ * and the exit. */
+static void drain_step(int64_t now)
+{
+	if (!srv.draining || srv.stopping)
+		return;
+	bool running = utterances_running();
+	if (running && now < srv.drain_deadline_ns)
+		return;
+	if (running) {
+		fprintf(stderr, "visemed: drain_timeout_s (%g s) is over: cutting the utterances "
+				"still running\n", srv.cfg.drain_timeout_s);
+		for (size_t i = 0; i < srv.n_sessions; i++)
+			if (srv.sessions[i] != srv.capture_session)
+				vm_session_cut(srv.sessions[i], "drain_timeout");
+	}
+	srv.stopping = true;
+	srv.stop_deadline_ns = now + SHUTDOWN_GRACE_NS;
+	fprintf(stderr, "visemed: drained; closing %s connections\n", srv.conns ? "the" : "no");
+	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (c->closing || c->close_after)
+			continue;
+		c->going_away = true;
+		conn_close(c);
+	}
+}
+
 static void on_signal(int signo, void *arg)
 {
 	(void)arg;
 	if (signo == SIGHUP)
 		reload();
+	else if (signo == SIGQUIT)
+		begin_drain("SIGQUIT");
 	else
 		begin_shutdown();
 }
@@ -1081,6 +1203,7 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 		return http_writable(c, wsi);
 	case LWS_CALLBACK_CLOSED_HTTP:
 		if (c && c->is_http) {
+			srv.http_open--;
 			free(c->http_body);
 			c->http_body = NULL;
 		}
@@ -1373,6 +1496,7 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	if (load_model(&srv.model, cfg) < 0)
 		return 1;
 	srv.cfg.auth = vm_auth_ref(cfg->auth);
+	vm_metrics.instance = srv.cfg.instance; /* the same place after a reload */
 	srv.sessions_cap = cfg->max_sessions + 1;
 	srv.sessions = calloc(srv.sessions_cap, sizeof *srv.sessions);
 	if (!srv.sessions) {

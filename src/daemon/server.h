@@ -43,6 +43,11 @@ struct vm_server_config {
 	} capture;
 	char recogniser[16];  /* recognition.method: "spectral" or "allphone" */
 	char port_file[1024]; /* if set, the bound port is written there */
+	/* The daemon's name in `ready` and /metrics, 1-63 of A-Za-z0-9._-:
+	 * where a session lives behind a balancer.  Default: the host name. */
+	char instance[64];
+	double drain_timeout_s; /* 30: SIGQUIT, POST /drain wait this long for
+				 * running utterances */
 	/* Back ends (src/daemon/loop.h, sendq.h): "auto" picks the best one
 	 * this build and this kernel have. */
 	char event_loop[8];   /* "auto", "libev", "poll" */
@@ -74,7 +79,8 @@ int vm_server_config_load(const char *path, struct vm_server_config *c, char *wh
 int vm_server_config_parse(const char *text, size_t len, const char *path,
 			   struct vm_server_config *c, char *why, size_t why_len);
 
-/* Runs until SIGTERM or SIGINT.  `config_path` (may be NULL) is re-read on
+/* Runs until SIGTERM or SIGINT (closes every connection at once), or
+ * until a drain (SIGQUIT, POST /drain) has let the running utterances end.  `config_path` (may be NULL) is re-read on
  * SIGHUP, with `overrides` applied again on top (command-line options).
  * Takes a reference of its own to c->auth.  Returns the process exit
  * status. */

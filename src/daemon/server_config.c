@@ -4,10 +4,34 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "auth.h"
 #include "jsonc.h"
 #include "server.h"
+
+static bool instance_name_ok(const char *n)
+{
+	size_t len = strlen(n);
+	if (len == 0 || len > 63)
+		return false;
+	for (; *n; n++)
+		if (!((*n >= 'a' && *n <= 'z') || (*n >= 'A' && *n <= 'Z') ||
+		      (*n >= '0' && *n <= '9') || *n == '.' || *n == '_' || *n == '-'))
+			return false;
+	return true;
+}
+
+/* The host name, which names a daemon in most deployments (a Kubernetes
+ * pod's host name is the pod's name); "visemed" when it cannot be had or
+ * is not a valid instance name. */
+static void default_instance(char *dst, size_t cap)
+{
+	char host[256];
+	if (gethostname(host, sizeof host) < 0 || (host[sizeof host - 1] = '\0', !instance_name_ok(host)))
+		snprintf(host, sizeof host, "visemed");
+	snprintf(dst, cap, "%s", host);
+}
 
 void vm_server_config_init(struct vm_server_config *c)
 {
@@ -36,6 +60,8 @@ void vm_server_config_init(struct vm_server_config *c)
 	snprintf(c->recogniser, sizeof c->recogniser, "spectral");
 	snprintf(c->event_loop, sizeof c->event_loop, "auto");
 	snprintf(c->frame_writes, sizeof c->frame_writes, "auto");
+	default_instance(c->instance, sizeof c->instance);
+	c->drain_timeout_s = 30;
 }
 
 void vm_server_config_destroy(struct vm_server_config *c)
@@ -166,6 +192,11 @@ int vm_server_config_parse(const char *text, size_t len, const char *path,
 	vm_jsonc_string(&c, root, "model", "", sc->model_path, sizeof sc->model_path);
 	sc->fps = vm_jsonc_number(&c, root, "fps", "", 1, 240, sc->fps);
 	sc->lookahead_s = vm_jsonc_number(&c, root, "lookahead_ms", "", 0, 2000, sc->lookahead_s * 1e3) / 1e3;
+	vm_jsonc_string(&c, root, "instance", "", sc->instance, sizeof sc->instance);
+	if (!c.failed && !instance_name_ok(sc->instance))
+		vm_jsonc_fail(&c, "instance: want 1-63 characters of A-Za-z0-9._- (a host name)");
+	sc->drain_timeout_s = vm_jsonc_number(&c, root, "drain_timeout_s", "", 0, 86400,
+					      sc->drain_timeout_s);
 	const cJSON *lim = cJSON_GetObjectItemCaseSensitive(root, "limits");
 	sc->max_sessions = (size_t)vm_jsonc_number(&c, lim, "max_sessions", "limits", 1, 1e6,
 					  (double)sc->max_sessions);

@@ -1,4 +1,4 @@
-/* visemed — SIGTERM, SIGINT and SIGHUP delivered to the event loop, as
+/* visemed — SIGTERM, SIGINT, SIGQUIT and SIGHUP delivered to the event loop, as
  * calls on the main thread (never from a signal handler).
  *
  * Back ends, one compiled (src/daemon/meson.build): signals_fd.c (Linux: the

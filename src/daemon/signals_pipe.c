@@ -82,6 +82,7 @@ int vm_signals_start(struct lws_vhost *vh, vm_signal_fn fn, void *arg, struct vm
 	sigaction(SIGTERM, &sa, NULL);
 	sigaction(SIGINT, &sa, NULL);
 	sigaction(SIGHUP, &sa, NULL);
+	sigaction(SIGQUIT, &sa, NULL);
 	*out = s;
 	return 0;
 }
@@ -94,6 +95,7 @@ void vm_signals_free(struct vm_signals *s)
 	signal(SIGTERM, SIG_DFL);
 	signal(SIGINT, SIG_DFL);
 	signal(SIGHUP, SIG_DFL);
+	signal(SIGQUIT, SIG_DFL);
 	for (int i = 0; i < 2; i++)
 		if (s->fds[i] >= 0)
 			close(s->fds[i]);

@@ -36,6 +36,13 @@ static void metric(struct out *o, const char *name, const char *type, const char
 int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 {
 	struct out o = {.p = buf, .cap = cap};
+	if (m->instance) /* an instance name has no character a label must escape */
+		put(&o, "# HELP visemed_info The daemon's instance name (config \"instance\").\n"
+			"# TYPE visemed_info gauge\nvisemed_info{instance=\"%s\"} 1\n",
+		    m->instance);
+	metric(&o, "visemed_draining", "gauge",
+	       "1 while the daemon drains (SIGQUIT, POST /drain): it takes no new session.",
+	       (unsigned long long)m->draining);
 	metric(&o, "visemed_sessions", "gauge", "Sessions open.", m->sessions);
 	metric(&o, "visemed_clients", "gauge", "WebSocket connections attached to sessions.",
 	       m->clients);

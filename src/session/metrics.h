@@ -26,6 +26,8 @@ struct vm_metrics {
 	uint64_t log_suppressed;
 	double tick_seconds_sum, tick_seconds_max;
 	int capture_up; /* -1: no capture configured */
+	int draining;   /* 1 from SIGQUIT or POST /drain on */
+	const char *instance; /* the daemon's name (A-Za-z0-9._-); NULL: untold */
 	/* sinks (src/daemon/sink.h) */
 	uint64_t vmc_bundles_sent, vmc_refused, vmc_send_errors;
 	uint64_t vts_connects, vts_disconnects, vts_frames_sent, vts_frames_dropped;

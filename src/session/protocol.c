@@ -31,6 +31,7 @@ static const struct {
 	[VM_ERR_LIMIT] = {"limit", false},
 	[VM_ERR_TOO_MANY_CONNECTIONS] = {"too_many_connections", true},
 	[VM_ERR_FORBIDDEN] = {"forbidden", true},
+	[VM_ERR_DRAINING] = {"draining", true},
 };
 
 const char *vm_error_code_name(enum vm_error_code e)

@@ -29,6 +29,7 @@ enum vm_error_code {
 	VM_ERR_LIMIT,                /* a start past a limit of the client or daemon */
 	VM_ERR_TOO_MANY_CONNECTIONS, /* of one client address or token */
 	VM_ERR_FORBIDDEN, /* the connection's token lacks the role or session */
+	VM_ERR_DRAINING,  /* the daemon is draining: a new session or utterance */
 	VM_ERR_COUNT
 };
 

@@ -72,6 +72,7 @@ struct vm_session {
 	void *producer;
 	struct vm_client owner; /* principal 0: nobody owns the session */
 	bool local;             /* fed by the capture device, not a connection */
+	bool draining;          /* the daemon leaves: no new utterance (vm_session_drain) */
 	int64_t created_ns;
 	int64_t empty_since_ns; /* when the last connection left; 0 = attached */
 
@@ -352,8 +353,10 @@ static void send_ready(struct vm_session *s, void *conn)
 	struct consumer *c = consumer(s, conn);
 	const struct vm_retarget *set =
 		c && c->stream >= 0 && c->stream < MAX_STREAMS ? s->streams[c->stream].set : NULL;
-	int n = vm_pipeline_ready_json_output(s->p, s->id, s->asap ? "asap" : "realtime", set, buf,
-					      sizeof buf);
+	struct vm_ready_info r;
+	vm_pipeline_ready_info(s->p, s->id, s->asap ? "asap" : "realtime", set, &r);
+	r.instance = s->cfg.instance;
+	int n = vm_encode_ready(buf, sizeof buf, &r);
 	if (n > 0)
 		send_control(s, conn, buf, (size_t)n);
 }
@@ -525,6 +528,22 @@ bool vm_session_recognising(const struct vm_session *s)
 	return s->state != IDLE && s->recognise;
 }
 
+bool vm_session_speaking(const struct vm_session *s)
+{
+	return s->state != IDLE;
+}
+
+void vm_session_drain(struct vm_session *s)
+{
+	s->draining = true;
+}
+
+void vm_session_cut(struct vm_session *s, const char *reason)
+{
+	if (s->state != IDLE)
+		finish_utterance(s, reason);
+}
+
 int64_t vm_session_created_ns(const struct vm_session *s)
 {
 	return s->created_ns;
@@ -693,6 +712,12 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 	if (s->local) {
 		errorf(s, conn, VM_ERR_NOT_PRODUCER, "start: session %s is fed by the capture device",
 		       s->id);
+		return;
+	}
+	if (s->draining) {
+		errorf(s, conn, VM_ERR_DRAINING, "start: this daemon%s%s is draining (it takes no "
+			"new utterance): connect again, the balancer sends you to another",
+		       s->cfg.instance ? " " : "", s->cfg.instance ? s->cfg.instance : "");
 		return;
 	}
 	const struct vm_client *who = client_of(s, conn);

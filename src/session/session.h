@@ -82,6 +82,9 @@ struct vm_session_config {
 	int log_lines_per_s;      /* rate limit of this session's log */
 	const char *recognise_method; /* of recognising utterances (recognise.h);
 				       * NULL: the default */
+	const char *instance; /* the daemon's name, told in `ready`; NULL: not told.
+			       * Borrowed: must outlive the session or the next
+			       * vm_session_set_config() */
 };
 
 struct vm_session;
@@ -120,6 +123,15 @@ bool vm_session_owner(const struct vm_session *s, struct vm_client *out);
 bool vm_session_claimed(const struct vm_session *s);
 /* True while an utterance runs a recogniser. */
 bool vm_session_recognising(const struct vm_session *s);
+/* True from a start to its `ended` (the capture session: while the device
+ * delivers). */
+bool vm_session_speaking(const struct vm_session *s);
+/* The daemon is draining: from now on every `start` gets the fatal error
+ * `draining`; the running utterance goes on to its `ended`. */
+void vm_session_drain(struct vm_session *s);
+/* Ends the running utterance at once (nothing when idle): `ended` with
+ * `reason` to every consumer, the frames not yet made are not. */
+void vm_session_cut(struct vm_session *s, const char *reason);
 /* When the session was made (monotonic ns, as given to its first attach). */
 int64_t vm_session_created_ns(const struct vm_session *s);
 

@@ -80,6 +80,12 @@ if lws_dep.found()
   # server of its published API.
   test('sinks', python, args: [files('test_sinks.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # Graceful drain (SIGQUIT, POST /drain), /readyz, the instance name.
+  test('drain', python, args: [files('test_drain.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # Many daemons behind HAProxy (examples/scale-out); skipped without it.
+  test('scale', python, args: [files('test_scale.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Tokens, Origins and TLS (certificates made with the openssl command).
   test('security', python, args: [files('test_security.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

@@ -267,7 +267,7 @@ def test_http_healthz_metrics_404():
                  "too_early", "queue_full", "unknown_phoneme", "not_started", "not_producer",
                  "odd_length", "unsupported", "too_big", "too_many_sessions",
                  "too_many_clients", "bad_path", "too_slow", "shutdown", "limit",
-                 "too_many_connections", "forbidden"]
+                 "too_many_connections", "forbidden", "draining"]
         rej = d.rejected(m)
         assert sorted(rej) == sorted(codes), sorted(rej)
         assert all(v == 0 for v in rej.values()), rej

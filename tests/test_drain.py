@@ -97,7 +97,10 @@ def test_sigquit_lets_the_running_utterance_finish():
         for c in (p, w):
             ended = await c.next("ended", timeout=20)
             assert ended["reason"] == "end", ended
-            assert_seq(c.frames(), c.name, skipped=loss.value, count=ended["frames"])
+            # every frame of the 2 s (but those of ticks the daemon itself
+            # missed); ended counts those made
+            assert_seq(c.frames(), c.name, skipped=loss.value, count=2 * 60)
+            assert len(c.frames()) <= ended["frames"] <= 2 * 60, (ended, len(c.frames()))
             await c.wait_closed(10)
             assert c.close_code == 1001, (c.name, c.close_code, c.ws.close_reason)
         rc = await wait_exit(d)
@@ -140,7 +143,8 @@ def test_drain_timeout_cuts_a_long_utterance():
         assert request(d, "POST", "/drain") == (202, "draining\n")
         ended = await p.next("ended", timeout=20)
         assert ended["reason"] == "drain_timeout", ended
-        assert_seq(p.frames(), "producer", skipped=loss.value, count=ended["frames"])
+        assert_seq(p.frames(), "producer", skipped=loss.value)
+        assert len(p.frames()) <= ended["frames"], (ended, len(p.frames()))
         await p.wait_closed(10)
         assert p.close_code == 1001, p.close_code
         assert await wait_exit(d) == 0

@@ -213,7 +213,10 @@ def test_drained_daemon_finishes_and_leaves():
         for c in (p, w):
             ended = await c.next("ended", timeout=30)
             assert ended["reason"] == "end", ended
-            assert_seq(c.frames(), c.name, skipped=loss.value, count=ended["frames"])
+            # every frame of the 8 s (but those of ticks d2 itself missed);
+            # ended counts those made
+            assert_seq(c.frames(), c.name, skipped=loss.value, count=8 * 60)
+            assert len(c.frames()) <= ended["frames"] <= 8 * 60, (ended, len(c.frames()))
             await c.wait_closed(10)
             assert c.close_code == 1001, (c.name, c.close_code, c.ws.close_reason)
         deadline = time.monotonic() + 15

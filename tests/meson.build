@@ -95,6 +95,12 @@ if lws_dep.found()
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 120)
   test('preview', python, args: [files('test_preview.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # Graceful drain (SIGQUIT, POST /drain), /readyz, the instance name.
+  test('drain', python, args: [files('test_drain.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # Many daemons behind HAProxy (examples/scale-out); skipped without it.
+  test('scale', python, args: [files('test_scale.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Tokens, Origins and TLS (certificates made with the openssl command).
   test('security', python, args: [files('test_security.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

@@ -68,7 +68,6 @@
  */
 #include <errno.h>
 #include <math.h>
-#include <pthread.h>
 #include <stdarg.h>
 #include <stdbool.h>
 #include <stdint.h>
@@ -81,10 +80,8 @@
 #include <sphinxbase/ckd_alloc.h>
 #include <sphinxbase/fsg_model.h>
 #include <soxr.h>
-#ifdef VM_ALIGN_ESPEAK
-#include <espeak-ng/speak_lib.h>
-#endif
 
+#include "g2p.h"
 #include "visemed/align.h"
 
 #define MODEL_ROOT "/usr/share/pocketsphinx/model/en-us"
@@ -474,9 +471,6 @@ static const struct espeak_map {
 	{"v", "V"},       {"w", "W"},       {"w#", "W"},      {"x", "K"},       {"z", "Z"},
 };
 
-static pthread_mutex_t espeak_lock = PTHREAD_MUTEX_INITIALIZER;
-static bool espeak_ok;
-
 /* Appends the ARPAbet of one mnemonic; false for one the table lacks. */
 static bool espeak_to_arpabet(const char *m, size_t len, uint8_t *ph, size_t cap, size_t *n)
 {
@@ -511,53 +505,24 @@ static bool espeak_to_arpabet(const char *m, size_t len, uint8_t *ph, size_t cap
 	return false;
 }
 
-/* espeak-ng's pronunciation of `w` as phone ids, and its mnemonics in
- * `shown` for the warning; false when espeak-ng gives nothing usable.
+/* espeak-ng's pronunciation of `w` (g2p.h) as phone ids, and its mnemonics
+ * in `shown` for the warning; false when espeak-ng gives nothing usable.
  * *voice_set: en-us is selected (once a call: selecting reads the voice's
  * files). */
 static bool espeak_pronounce(const char *w, uint8_t *ph, size_t cap, size_t *n, char *shown,
 			     size_t shown_len, bool *voice_set)
 {
 	*n = 0;
-	shown[0] = '\0';
-	pthread_mutex_lock(&espeak_lock);
-	if (!espeak_ok) {
-		/* Initialising resets espeak-ng, so not when the program has
-		 * already (a voice is selected); otherwise as a synthesising
-		 * program would, so that its events keep coming. */
-		const espeak_VOICE *v = espeak_GetCurrentVoice();
-		espeak_ok = (v && v->name && v->name[0]) ||
-			    espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, NULL,
-					      espeakINITIALIZE_PHONEME_EVENTS |
-						  espeakINITIALIZE_DONT_EXIT) > 0;
-	}
-	if (espeak_ok && !*voice_set)
-		*voice_set = espeak_SetVoiceByName("en-us") == EE_OK;
-	if (!espeak_ok || !*voice_set) {
-		pthread_mutex_unlock(&espeak_lock);
+	if (vm_g2p_espeak(w, "en-us", voice_set, shown, shown_len) <= 0)
 		return false;
+	for (const char *s = shown; *s;) {
+		while (*s == ' ')
+			s++;
+		size_t len = strcspn(s, " ");
+		if (len)
+			espeak_to_arpabet(s, len, ph, cap, n);
+		s += len;
 	}
-	size_t used = 0;
-	const void *text = w;
-	while (text) {
-		/* mnemonics separated by spaces (bits 8-23: the separator) */
-		const char *s = espeak_TextToPhonemes(&text, espeakCHARS_UTF8, ' ' << 8);
-		if (!s)
-			break;
-		int wrote = snprintf(shown + used, shown_len - used, "%s%s", used ? " " : "", s);
-		if (wrote > 0)
-			used =
-			    used + (size_t)wrote < shown_len ? used + (size_t)wrote : shown_len - 1;
-		while (*s) {
-			while (*s == ' ')
-				s++;
-			size_t len = strcspn(s, " ");
-			if (len)
-				espeak_to_arpabet(s, len, ph, cap, n);
-			s += len;
-		}
-	}
-	pthread_mutex_unlock(&espeak_lock);
 	return *n > 0;
 }
 #endif

@@ -43,8 +43,15 @@ core_sources = files(
   'version.c',
   'recognise.c',   # the recogniser: its settings and back ends
   'recognise_spectral.c', # its default back end: MFCC frames, a small network
+  'g2p.c',         # words -> phonemes by espeak-ng (when built in)
+  'timing.c',      # TTS and aligner timings (Polly, Azure, words) -> phonemes
 )
 core_deps = [m_dep, fft_dep, cjson_dep, threads_dep] # threads: the table cache's mutex
+# espeak-ng's text-to-phoneme (g2p.c) for word timings and the aligner's
+# words out of its dictionary; without it g2p.c says so.
+if espeak_dep.found()
+  core_deps += declare_dependency(dependencies: espeak_dep, compile_args: '-DVM_HAVE_ESPEAK=1')
+endif
 # The allphone recogniser: PocketSphinx when it is there (option recognise),
 # else the back end that says what to install.
 if pocketsphinx_dep.found()
@@ -60,8 +67,7 @@ if pocketsphinx_dep.found() and soxr_dep.found()
   core_sources += files('align_pocketsphinx.c')
   core_deps += soxr_dep
   if espeak_dep.found()
-    core_deps += declare_dependency(dependencies: espeak_dep,
-      compile_args: '-DVM_ALIGN_ESPEAK=1')
+    core_deps += declare_dependency(compile_args: '-DVM_ALIGN_ESPEAK=1')
   endif
 else
   core_sources += files('align_none.c')
@@ -91,6 +97,7 @@ install_headers(
   '../../include/visemed/recognise.h',
   '../../include/visemed/retarget.h',
   '../../include/visemed/scheduler.h',
+  '../../include/visemed/timing.h',
   '../../include/visemed/weights.h',
   subdir: 'visemed')
 

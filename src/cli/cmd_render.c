@@ -15,8 +15,11 @@ static const char usage[] =
 	"\n"
 	"Viseme weights for a mono WAV and its phonemes, frame k at time k/fps,\n"
 	"computed exactly as visemed serve would stream them.  PHONEMES is JSON\n"
-	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds) or a Praat\n"
-	"TextGrid (the \"phones\" tier, as the Montreal Forced Aligner writes).\n"
+	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds), a Praat\n"
+	"TextGrid (the \"phones\" or \"SPEAKER - phones\" tier, as the Montreal\n"
+	"Forced Aligner writes), Amazon Polly speech marks, Azure Speech viseme\n"
+	"and word events, or word timings (Whisper's, ElevenLabs' alignments),\n"
+	"told apart by their content (--input).\n"
 	"Without PHONEMES they are recognised in the audio (English phones), as a\n"
 	"recognising session of visemed serve would (default lookahead 175 ms,\n"
 	"250 with --recogniser allphone), or,\n"
@@ -26,6 +29,11 @@ static const char usage[] =
 	"time, then one weight (0..1) per viseme, the rest viseme 'sil' included.\n"
 	"\n"
 	"options:\n"
+	"  --input I         what PHONEMES is: auto (default: by its content),\n"
+	"                    jsonl, textgrid, polly, azure or words\n"
+	"  --tier NAME       the TextGrid tier to read (default: the phone tier)\n"
+	"  --words-voice V   the espeak-ng voice that pronounces words (default\n"
+	"                    en-us)\n"
 	"  --alphabet A      sampa (default), xsampa, arpabet, ipa, espeak\n"
 	"  --emotion E       neutral (default), happy, sad, angry, or the model's own\n"
 	"  --voice V         auto (default: learnt from the audio), male, female\n"
@@ -125,6 +133,9 @@ int vm_cmd_render(int argc, char **argv)
 	static const struct option opts[] = {
 		VM_CLI_COMMON_OPTIONS,
 		{"format", required_argument, NULL, 'f'},
+		{"input", required_argument, NULL, 'I'},
+		{"tier", required_argument, NULL, 'G'},
+		{"words-voice", required_argument, NULL, 'W'},
 		{"output-set", required_argument, NULL, 'S'},
 		{"text", required_argument, NULL, 't'},
 		{"text-file", required_argument, NULL, 'T'},
@@ -137,7 +148,8 @@ int vm_cmd_render(int argc, char **argv)
 	};
 	struct vm_cli_common common = VM_CLI_COMMON_INIT;
 	const char *output = NULL, *format = "csv", *stats = "running", *text = NULL,
-		   *text_file = NULL, *set_name = NULL, *recogniser = NULL;
+		   *text_file = NULL, *set_name = NULL, *recogniser = NULL, *input = "auto",
+		   *tier = NULL, *words_voice = NULL;
 	bool quiet = false;
 	int c;
 	optind = 1;
@@ -153,6 +165,15 @@ int vm_cmd_render(int argc, char **argv)
 			break;
 		case 'S':
 			set_name = optarg;
+			break;
+		case 'I':
+			input = optarg;
+			break;
+		case 'G':
+			tier = optarg;
+			break;
+		case 'W':
+			words_voice = optarg;
 			break;
 		case 'c':
 			stats = optarg;
@@ -193,6 +214,16 @@ int vm_cmd_render(int argc, char **argv)
 		vm_cli_error("render", "--format: want csv, json or cues, not '%s'", format);
 		return 2;
 	}
+	static const char *const inputs[] = {"auto", "jsonl", "textgrid", "polly", "azure", "words"};
+	int input_kind = -1;
+	for (int i = 0; i < (int)(sizeof inputs / sizeof *inputs); i++)
+		if (!strcmp(input, inputs[i]))
+			input_kind = i;
+	if (input_kind < 0) {
+		vm_cli_error("render", "--input: want auto, jsonl, textgrid, polly, azure or words, "
+				       "not '%s'", input);
+		return 2;
+	}
 	if (strcmp(stats, "running") && strcmp(stats, "whole")) {
 		vm_cli_error("render", "--clip-stats: want running or whole, not '%s'", stats);
 		return 2;
@@ -229,6 +260,9 @@ int vm_cmd_render(int argc, char **argv)
 					     : VM_RENDER_CSV;
 	o.whole_clip_stats = !strcmp(stats, "whole");
 	o.recogniser = recogniser;
+	o.input = (enum vm_render_input)input_kind;
+	o.tier = tier;
+	o.words_voice = words_voice;
 	if (quiet)
 		o.warnings = NULL;
 	o.text = transcript;

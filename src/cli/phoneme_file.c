@@ -26,6 +26,7 @@ struct vm_phoneme_file {
 	int cur_tier;   /* tier being read */
 	long remaining; /* intervals left in the current tier */
 	bool in_tier;
+	const char *tier_name; /* --tier: borrowed; NULL: a phone tier by name */
 };
 
 /* ---- TextGrid tokens ----
@@ -116,13 +117,17 @@ static int expect(struct vm_phoneme_file *s, enum tok want, double *num, char *s
 	return t == want ? 0 : -1;
 }
 
+/* The phone tier: one of these names, or "<speaker> - phones" as the
+ * Montreal Forced Aligner names the tiers of a multi-speaker corpus. */
 static bool tier_wanted(const char *name)
 {
 	static const char *names[] = {"phones", "phone", "phonemes", "segments"};
+	static const char suffix[] = " - phones";
 	for (size_t i = 0; i < sizeof names / sizeof *names; i++)
 		if (!strcasecmp(name, names[i]))
 			return true;
-	return false;
+	size_t n = strlen(name), k = sizeof suffix - 1;
+	return n > k && !strcasecmp(name + n - k, suffix);
 }
 
 /* A TextGrid's count (of tiers, intervals or points) as read: a whole
@@ -201,6 +206,7 @@ static int textgrid_choose(struct vm_phoneme_file *s, char *why, size_t why_len)
 	if (tiers < 0)
 		return -1;
 	int chosen = 0, last_interval = 0;
+	char seen[256] = "";
 	for (int t = 1; t <= tiers; t++) {
 		char name[128];
 		bool points;
@@ -209,13 +215,21 @@ static int textgrid_choose(struct vm_phoneme_file *s, char *why, size_t why_len)
 			return -1;
 		if (!points) {
 			last_interval = t;
-			if (!chosen && tier_wanted(name))
+			if (!chosen && (s->tier_name ? !strcasecmp(name, s->tier_name)
+						     : tier_wanted(name)))
 				chosen = t;
+			size_t used = strlen(seen);
+			snprintf(seen + used, sizeof seen - used, "%s'%s'", used ? ", " : "", name);
 		}
 		if (skip_items(s, n, points) < 0) {
 			snprintf(why, why_len, "line %d: malformed TextGrid interval", s->line);
 			return -1;
 		}
+	}
+	if (s->tier_name && !chosen) {
+		snprintf(why, why_len, "the TextGrid has no interval tier '%s' (it has %s)",
+			 s->tier_name, seen[0] ? seen : "none");
+		return -1;
 	}
 	s->tier = chosen ? chosen : last_interval;
 	if (!s->tier) {
@@ -242,6 +256,12 @@ int vm_phoneme_file_rewind(struct vm_phoneme_file *s)
 
 int vm_phoneme_file_open(const char *path, struct vm_phoneme_file **out, char *why, size_t why_len)
 {
+	return vm_phoneme_file_open_as(path, VM_PHONEME_FILE_AUTO, NULL, out, why, why_len);
+}
+
+int vm_phoneme_file_open_as(const char *path, enum vm_phoneme_file_kind kind, const char *tier,
+			    struct vm_phoneme_file **out, char *why, size_t why_len)
+{
 	struct vm_phoneme_file *s = calloc(1, sizeof *s);
 	if (!s) {
 		snprintf(why, why_len, "out of memory");
@@ -258,7 +278,11 @@ int vm_phoneme_file_open(const char *path, struct vm_phoneme_file **out, char *w
 	/* TextGrids start with File type = "ooTextFile" (maybe after a BOM). */
 	size_t n = fread(s->buf, 1, 256, s->f);
 	s->buf[n] = '\0';
-	s->format = strstr(s->buf, "ooTextFile") ? TEXTGRID : JSONL;
+	s->format = kind == VM_PHONEME_FILE_TEXTGRID ? TEXTGRID
+		    : kind == VM_PHONEME_FILE_JSONL  ? JSONL
+		    : strstr(s->buf, "ooTextFile")   ? TEXTGRID
+						     : JSONL;
+	s->tier_name = tier;
 	if (s->format == TEXTGRID && textgrid_choose(s, why, why_len) < 0) {
 		vm_phoneme_file_close(s);
 		return -EINVAL;

@@ -17,6 +17,7 @@
 #include "visemed/retarget.h"
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
+#include "visemed/timing.h"
 
 #define CHUNK 1024
 #define READ_BLOCK 16384
@@ -55,6 +56,9 @@ struct render {
 	struct vm_phoneme_item item;
 	bool have_item, src_done;
 	double prev_end;
+	/* or decoded from a TTS engine's or aligner's timings (timing.h) */
+	struct vm_timed_phone *timed;
+	size_t n_timed, next_timed;
 	/* or aligned from a transcript, all before the first frame */
 	struct vm_recognised *aligned;
 	size_t n_aligned, next_aligned;
@@ -95,6 +99,13 @@ static int check_item(struct render *r, struct vm_phoneme_item *it, double prev_
 	if (it->end_s < it->start_s)
 		return fail(r, -EINVAL, "%s line %d: ends (%.3f s) before it starts (%.3f s)", path,
 			    it->line, it->end_s, it->start_s);
+	/* overlaps and gaps under 1 ms are the rounding of times written
+	 * with few decimals (TextGrids of some tools): mended */
+	if (fabs(it->start_s - prev_end) < 1e-3 && it->start_s != prev_end) {
+		it->start_s = prev_end;
+		if (it->end_s <= it->start_s)
+			return 0;
+	}
 	if (it->start_s < prev_end - 1e-6)
 		return fail(r, -EINVAL,
 			    "%s line %d: starts at %.3f s, before the previous phoneme ends "
@@ -144,6 +155,119 @@ static int validate(struct render *r)
 	return e < 0 ? e : validate_pass(r, true);
 }
 
+/* The whole of a timing file (such files are small: some bytes a phoneme). */
+#define MAX_TIMING_BYTES (256u << 20)
+static int read_whole(const char *path, char **out, size_t *len, char *why, size_t why_len)
+{
+	FILE *f = fopen(path, "rb");
+	if (!f) {
+		int e = errno;
+		snprintf(why, why_len, "cannot open: %s", strerror(e));
+		return -e;
+	}
+	size_t cap = 1 << 16, n = 0, got;
+	char *buf = malloc(cap + 1);
+	while (buf && (got = fread(buf + n, 1, cap - n, f)) > 0) {
+		n += got;
+		if (n == cap) {
+			char *b = cap < MAX_TIMING_BYTES ? realloc(buf, 2 * cap + 1) : NULL;
+			if (!b) {
+				free(buf);
+				buf = NULL;
+				break;
+			}
+			buf = b;
+			cap *= 2;
+		}
+	}
+	bool bad = ferror(f);
+	fclose(f);
+	if (!buf || bad) {
+		free(buf);
+		snprintf(why, why_len, "%s", bad ? "read failed" : "too big or out of memory");
+		return bad ? -EIO : -ENOMEM;
+	}
+	buf[n] = '\0';
+	*out = buf;
+	*len = n;
+	return 0;
+}
+
+/* The kind of a phoneme file by its content: a TextGrid by its header, else
+ * the timing format of its first record, else visemed's JSON lines (whose
+ * reader then says what is wrong). */
+static enum vm_render_input sniff(const char *text, size_t len)
+{
+	size_t head = len < 512 ? len : 512;
+	if (memmem(text, head, "ooTextFile", 10))
+		return VM_RENDER_INPUT_TEXTGRID;
+	enum vm_timing_format f;
+	if (vm_timing_detect(text, len, &f) < 0)
+		return VM_RENDER_INPUT_JSONL;
+	switch (f) {
+	case VM_TIMING_POLLY:
+		return VM_RENDER_INPUT_POLLY;
+	case VM_TIMING_AZURE:
+		return VM_RENDER_INPUT_AZURE;
+	case VM_TIMING_WORDS:
+		return VM_RENDER_INPUT_WORDS;
+	default:
+		return VM_RENDER_INPUT_JSONL;
+	}
+}
+
+static void timing_warning(int record, const char *line, void *arg)
+{
+	const struct render *r = arg;
+	warn(r, "%s record %d: %s", r->phonemes_path, record, line);
+}
+
+/* A TTS engine's or an aligner's timings, decoded whole; bad records are
+ * warned about and left out. */
+static int decode_timing(struct render *r, enum vm_render_input in, const char *text, size_t len)
+{
+	struct vm_timing_config c;
+	vm_timing_config_init(&c, in == VM_RENDER_INPUT_POLLY	? VM_TIMING_POLLY
+				  : in == VM_RENDER_INPUT_AZURE ? VM_TIMING_AZURE
+								: VM_TIMING_WORDS);
+	c.voice = r->o->words_voice;
+	struct vm_timing *t;
+	char inner[300];
+	int e = vm_timing_new(&c, &t, inner, sizeof inner);
+	if (e < 0)
+		return fail(r, e, "%s", inner);
+	if ((e = vm_timing_push(t, text, len, timing_warning, r, inner, sizeof inner)) >= 0)
+		e = vm_timing_finish(t, r->duration_s);
+	if (e < 0) {
+		vm_timing_free(t);
+		return fail(r, e, "%s: %s", r->phonemes_path, inner);
+	}
+	const struct vm_timed_phone *ph;
+	size_t n = vm_timing_take(t, &ph), kept = 0;
+	r->timed = malloc((n ? n : 1) * sizeof *r->timed);
+	if (!r->timed) {
+		vm_timing_free(t);
+		return fail(r, -ENOMEM, "out of memory");
+	}
+	for (size_t i = 0; i < n; i++) {
+		struct vm_timed_phone p = ph[i];
+		if (p.start_s >= r->duration_s) {
+			if (p.start_s > r->duration_s + 1e-3)
+				warn(r, "%s record %d: starts at %.3f s, after the audio ends (%.3f s); "
+					"ignored", r->phonemes_path, p.record, p.start_s, r->duration_s);
+			continue;
+		}
+		if (p.end_s > r->duration_s)
+			p.end_s = r->duration_s;
+		r->timed[kept++] = p;
+	}
+	r->n_timed = kept;
+	vm_timing_free(t);
+	if (kept == 0)
+		return fail(r, -EINVAL, "%s: no phonemes within the audio", r->phonemes_path);
+	return 0;
+}
+
 static int open_inputs(struct render *r, const char *wav_path)
 {
 	char inner[256];
@@ -155,7 +279,31 @@ static int open_inputs(struct render *r, const char *wav_path)
 	r->duration_s = (double)r->total / r->rate;
 	if (!r->phonemes_path)
 		return 0; /* aligned (align_text) or recognised by the pipeline */
-	if ((e = vm_phoneme_file_open(r->phonemes_path, &r->src, inner, sizeof inner)) < 0)
+	enum vm_render_input in = r->o->input;
+	char *text = NULL;
+	size_t len = 0;
+	if (in != VM_RENDER_INPUT_TEXTGRID && in != VM_RENDER_INPUT_JSONL) {
+		if ((e = read_whole(r->phonemes_path, &text, &len, inner, sizeof inner)) < 0)
+			return fail(r, e, "%s: %s", r->phonemes_path, inner);
+		if (in == VM_RENDER_INPUT_AUTO)
+			in = sniff(text, len);
+	}
+	if (len == 0 && in != VM_RENDER_INPUT_TEXTGRID && in != VM_RENDER_INPUT_JSONL) {
+		free(text);
+		return fail(r, -EINVAL, "%s: the file is empty (0 bytes): want phonemes or timings",
+			    r->phonemes_path);
+	}
+	if (in == VM_RENDER_INPUT_POLLY || in == VM_RENDER_INPUT_AZURE ||
+	    in == VM_RENDER_INPUT_WORDS) {
+		e = decode_timing(r, in, text, len);
+		free(text);
+		return e;
+	}
+	free(text);
+	enum vm_phoneme_file_kind kind = in == VM_RENDER_INPUT_TEXTGRID ? VM_PHONEME_FILE_TEXTGRID
+									: VM_PHONEME_FILE_JSONL;
+	if ((e = vm_phoneme_file_open_as(r->phonemes_path, kind, r->o->tier, &r->src, inner,
+					 sizeof inner)) < 0)
 		return fail(r, e, "%s: %s", r->phonemes_path, inner);
 	return validate(r);
 }
@@ -277,6 +425,27 @@ static void feed_aligned(struct render *r, double t_s)
 		enum vm_phone_class nearest = VM_PC_SILENCE;
 		vm_phone p = vm_phone_decode(VM_ALPHA_ARPABET, a->symbol, &nearest);
 		vm_pipeline_phoneme(r->p, p, nearest, a->start_s, a->end_s, NULL);
+	}
+}
+
+/* Every decoded phoneme starting by media time t_s. */
+static void feed_timed(struct render *r, double t_s)
+{
+	const struct vm_model *m = vm_pipeline_model(r->p);
+	for (; r->next_timed < r->n_timed && r->timed[r->next_timed].start_s <= t_s;
+	     r->next_timed++) {
+		const struct vm_timed_phone *a = &r->timed[r->next_timed];
+		enum vm_phone_class nearest = VM_PC_SILENCE;
+		vm_phone p = vm_phone_decode(a->alphabet, a->symbol, &nearest);
+		if (p == VM_PHONE_UNKNOWN)
+			warn(r, "%s record %d: unknown %s phoneme '%s'; %s", r->phonemes_path,
+			     a->record, vm_alphabet_name(a->alphabet), a->symbol,
+			     m->unknown == VM_UNKNOWN_REST ? "treated as a pause"
+							   : vm_phone_class_name(nearest));
+		int e = vm_pipeline_phoneme(r->p, p, nearest, a->start_s, a->end_s, NULL);
+		if (e < 0)
+			warn(r, "%s record %d: %s; ignored", r->phonemes_path, a->record,
+			     vm_scheduler_error_text(e));
 	}
 }
 
@@ -443,6 +612,8 @@ static int write_frames(struct render *r, FILE *out, const char *wav_path)
 		feed_audio(r, t + o->lookahead_s);
 		if (r->src)
 			feed_phonemes(r, t + o->lookahead_s);
+		else if (r->timed)
+			feed_timed(r, t + o->lookahead_s);
 		else if (r->aligned)
 			feed_aligned(r, t + o->lookahead_s);
 		const char *text;
@@ -507,6 +678,7 @@ int vm_render(const struct vm_render_opts *o, const char *wav_path, const char *
 		 (e = make_pipeline(r, wav_path)) == 0)
 		e = write_frames(r, out, wav_path);
 	free(r->aligned);
+	free(r->timed);
 	vm_pipeline_free(r->p);
 	vm_phoneme_file_close(r->src);
 	vm_wav_close(r->wav);

@@ -42,13 +42,27 @@ struct vm_render_opts {
 	const struct vm_retarget *output;
 	/* Named in the cues' metadata ("soundFile"); NULL: the WAV's path. */
 	const char *sound_file;
+	/* What the phoneme file is (VM_RENDER_INPUT_AUTO: by its content), the
+	 * TextGrid tier to read (NULL: the phone tier) and the espeak-ng voice
+	 * that pronounces words (NULL: en-us); both borrowed. */
+	enum vm_render_input {
+		VM_RENDER_INPUT_AUTO,
+		VM_RENDER_INPUT_JSONL,
+		VM_RENDER_INPUT_TEXTGRID,
+		VM_RENDER_INPUT_POLLY,
+		VM_RENDER_INPUT_AZURE,
+		VM_RENDER_INPUT_WORDS,
+	} input;
+	const char *tier;
+	const char *words_voice;
 };
 
 /* Fills defaults from the model; warnings to stderr. */
 void vm_render_opts_init(struct vm_render_opts *o, struct vm_model *model, const char *cmd);
 
 /* Renders to `out`: every error in the phoneme file is found before any
- * output, then warnings (unknown symbols, intervals clipped to the audio)
+ * output (in the timings of TTS engines and aligners, visemed/timing.h, a
+ * bad record is a warning and the rest is used), then warnings (unknown symbols, intervals clipped to the audio)
  * are written, and then the frames.  With phonemes_path NULL the phonemes
  * are aligned from o->text (visemed/align.h) or, without a text, recognised
  * in the audio (visemed/recognise.h).  Returns 0, or a

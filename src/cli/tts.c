@@ -22,6 +22,20 @@ struct collect {
 
 static struct collect *current;
 
+/* A phoneme event that names no phoneme: espeak-ng's language switches
+ * "(en)", "(cmn)" (a voice reading a word of another language), and empty
+ * or mark-only mnemonics.  They are dropped, so that the phoneme before
+ * lasts until the next real one. */
+static bool not_a_phoneme(const char *s)
+{
+	if (s[0] == '(')
+		return true;
+	for (; *s; s++)
+		if (!strchr("'\",:=%|", *s))
+			return false;
+	return true;
+}
+
 static int on_synth(short *wav, int num, espeak_EVENT *ev)
 {
 	struct collect *c = current;
@@ -62,6 +76,8 @@ static int on_synth(short *wav, int num, espeak_EVENT *ev)
 		memset(p, 0, sizeof *p);
 		memcpy(p->symbol, ev->id.string, sizeof ev->id.string);
 		p->symbol[sizeof ev->id.string] = '\0';
+		if (not_a_phoneme(p->symbol))
+			continue;
 		c->ph_sample[c->n_ph++] = ev->sample;
 	}
 	return 0;

@@ -28,7 +28,8 @@ struct vm_tts_result {
 };
 
 /* Synthesises `text`.  The phoneme intervals run from each event's position
- * to the next one's.  espeak-ng stamps a voiceless stop (p, t, k) at its
+ * to the next one's; events that name no phoneme (the language switches
+ * "(en)", "(cmn)" of a voice reading a foreign word) are left out.  espeak-ng stamps a voiceless stop (p, t, k) at its
  * release, after the closure; since the lips or tongue close during that
  * closure, the boundary before such a stop is moved back by the closure
  * time (50 ms, at most half of the previous phoneme).  Returns 0, or a

@@ -17,6 +17,7 @@ import wave
 
 sys.path.insert(0, os.path.dirname(__file__))
 import tap  # noqa: E402
+import timing_shapes  # noqa: E402
 
 VISEMED = os.environ["VISEMED"]
 TMP = tempfile.mkdtemp(prefix="visemed-render-test-")
@@ -563,7 +564,7 @@ def test_bad_input():
     expect(["render", wav, lines("overlap.jsonl",
                                  g1 + g2 + '{"p": "l", "start": 0.25, "end": 0.4}\n')],
            ["line 3", "overlap"])
-    expect(["render", wav, lines("empty.jsonl", "")], ["no phonemes"])
+    expect(["render", wav, lines("empty.jsonl", "")], ["empty (0 bytes)"])
     expect(["render", wav, lines("blank.jsonl", "\n  \n")], ["no phonemes"])
     expect(["render", wav, lines("late.jsonl", '{"p": "@", "start": 0.7, "end": 0.9}\n')],
            ["no phonemes"])
@@ -722,9 +723,162 @@ def test_phonemes_from_the_audio():
     assert r.returncode == 2 and "PHONEMES and --text" in r.stderr, r.stderr
 
 
+# ---------------------------------------------------------------------------
+# Timings of TTS engines and aligners (tests/timing_shapes.py): files of the
+# engines' published shapes made from espeak-ng speech, each through render,
+# with the lips closing at every p, b, m of the speech.
+
+def formats_speech():
+    """visemed say's speech.wav and phoneme events for timing_shapes.TEXT."""
+    d = path("formats-say")
+    if not os.path.exists(os.path.join(d, "speech.wav")):
+        r = run("say", "--tts-voice", "en-us", "-o", d, timing_shapes.TEXT)
+        assert r.returncode == 0, r.stderr
+    ph = timing_shapes.read_phonemes(os.path.join(d, "phonemes.jsonl"))
+    with wave.open(os.path.join(d, "speech.wav")) as w:
+        dur = w.getnframes() / w.getframerate()
+    return os.path.join(d, "speech.wav"), ph, dur
+
+
+def lips_close_at_bilabials(rows, ph, what):
+    """At each p, b, m the lips close (MBP the strongest viseme, >= 0.5) in a
+    frame within 40 ms of its interval, and between them the mouth opens
+    (some frame of each vowel with MBP under 0.5)."""
+    names = [k for k in rows[0] if k not in ("time_s", "f0_hz", "intensity_db")]
+    bad = []
+    for a, b in timing_shapes.bilabial_marks(ph):
+        win = [r for r in rows if a - 0.04 <= float(r["time_s"]) <= b + 0.04]
+        if not any(float(r["MBP"]) >= 0.5 and max(names, key=lambda k: float(r[k])) == "MBP"
+                   for r in win):
+            bad.append(f"no closure at {a:.3f}-{b:.3f} s "
+                       f"(max MBP {max(float(r['MBP']) for r in win):.2f})")
+    for x in ph:
+        if x["p"] in ("0", "E", "a", "aI") and x["end"] - x["start"] > 0.05:
+            win = [r for r in rows if x["start"] <= float(r["time_s"]) <= x["end"]]
+            if win and min(float(r["MBP"]) for r in win) >= 0.5:
+                bad.append(f"lips stay closed over the vowel {x['p']} at {x['start']:.3f} s")
+    assert not bad, f"{what}: {bad}"
+
+
+def test_timing_formats_render():
+    if not HAVE_SAY:
+        raise tap.Skip("this build has no visemed say (no espeak-ng)")
+    wav, ph, dur = formats_speech()
+    shapes = {
+        "polly.jsonl": (timing_shapes.polly(ph), "polly"),
+        "polly-words.jsonl": (timing_shapes.polly_words(ph), "polly"),
+        "azure.jsonl": (timing_shapes.azure(ph), "azure"),
+        "azure-words.jsonl": (timing_shapes.azure_words(ph), "azure"),
+        "whisper.json": (timing_shapes.whisper(ph), "words"),
+        "words.jsonl": (timing_shapes.word_lines(ph), "words"),
+        "elevenlabs.json": (timing_shapes.elevenlabs(ph), "words"),
+        "mfa.TextGrid": (timing_shapes.mfa_textgrid(ph, dur), "textgrid"),
+    }
+    failures = []
+    for name, (text, kind) in shapes.items():
+        p = path(name)
+        with open(p, "w") as f:
+            f.write(text)
+        # by content (auto) and named: the same frames
+        args = ["--alphabet", "espeak"] if kind == "textgrid" else []
+        r = run("render", *args, wav, p)
+        r2 = run("render", *args, "--input", kind, wav, p)
+        if r.returncode != 0 or r.stderr:
+            failures.append(f"{name}: {r.returncode} {r.stderr.strip()}")
+            continue
+        if r2.stdout != r.stdout:
+            failures.append(f"{name}: --input {kind} differs from auto")
+        rows = list(csv.DictReader(io.StringIO(r.stdout)))
+        try:
+            lips_close_at_bilabials(rows, ph, name)
+        except AssertionError as e:
+            failures.append(str(e))
+    # another speaker's tier by name; a tier that is not there
+    r = run("render", "--alphabet", "espeak", "--tier", "speaker2 - phones", wav,
+            path("mfa.TextGrid"))
+    rows = list(csv.DictReader(io.StringIO(r.stdout))) if r.returncode == 0 else []
+    if not rows or max(float(x["MBP"]) for x in rows) > 0.01:
+        failures.append(f"--tier 'speaker2 - phones' (all silence): {r.returncode} "
+                        f"{r.stderr.strip()}")
+    r = run("render", "--tier", "speaker3 - phones", wav, path("mfa.TextGrid"))
+    if r.returncode != 1 or "no interval tier 'speaker3 - phones'" not in r.stderr or \
+            "speaker1 - phones" not in r.stderr:
+        failures.append(f"--tier missing: {r.returncode} {r.stderr.strip()}")
+    assert not failures, failures
+
+
+def test_timing_formats_bad_input():
+    if not HAVE_SAY:
+        raise tap.Skip("this build has no visemed say (no espeak-ng)")
+    wav, ph, dur = formats_speech()
+    failures = []
+
+    def case(name, text, want_stderr, input_=None, code=0):
+        p = path(name)
+        with open(p, "w") as f:
+            f.write(text)
+        r = run("render", *(["--input", input_] if input_ else []), wav, p)
+        miss = [w for w in want_stderr if w not in r.stderr]
+        if r.returncode != code or miss:
+            failures.append(f"{name}: status {r.returncode} (want {code}), missing {miss} in "
+                            f"{r.stderr.strip()!r}")
+        return r
+
+    good = timing_shapes.polly(ph, with_words=False).splitlines(True)
+    # a mark out of order, one with a negative time, an unknown viseme:
+    # each named, the rest used (the lips still close at the bilabials)
+    swapped = good[:5] + [good[6], good[5]] + good[7:]
+    r = case("polly-order.jsonl", "".join(swapped), ["record 7", "time order"])
+    neg = good[:3] + ['{"time": -20, "type": "viseme", "value": "p"}\n'] + good[3:]
+    case("polly-negative.jsonl", "".join(neg), ["record 4", ">= 0"])
+    unk = good[:3] + ['{"time": 200, "type": "viseme", "value": "Q"}\n'] + good[3:]
+    r = case("polly-unknown.jsonl", "".join(unk), ["record 4", "unknown Polly viseme 'Q'"])
+    if r.returncode == 0:
+        try:
+            lips_close_at_bilabials(list(csv.DictReader(io.StringIO(r.stdout))), ph,
+                                    "polly with an unknown viseme")
+        except AssertionError as e:
+            failures.append(str(e))
+    az = timing_shapes.azure(ph).splitlines(True)
+    case("azure-id.jsonl", "".join(az[:2] + ['{"VisemeId": 22, "AudioOffset": 100}\n'] + az[2:]),
+         ["record 3", "unknown Azure viseme id 22"])
+    case("azure-negative.jsonl",
+         "".join(az[:2] + ['{"VisemeId": 21, "AudioOffset": -5}\n'] + az[2:]),
+         ["record 3", ">= 0"])
+    wl = timing_shapes.word_lines(ph).splitlines(True)
+    case("words-empty.jsonl", "".join(wl[:2] + ['{"word": " ", "start": 0.5, "end": 0.6}\n']
+                                      + wl[2:]), ["record 3", "empty word"])
+    case("words-order.jsonl", "".join([wl[1], wl[0]] + wl[2:]), ["record 2", "out of order"])
+    case("empty.jsonl", "", ["empty (0 bytes)"], code=1)
+    case("empty-polly.jsonl", "", ["empty (0 bytes)"], input_="polly", code=1)
+    case("notjson.jsonl", "hello\n", ["not JSON"], input_="azure", code=1)
+    case("all-bad.jsonl", '{"time": 5, "type": "viseme", "value": "Q"}\n',
+         ["unknown Polly viseme", "no phonemes"], code=1)
+    r = run("render", "--input", "mp3", wav, path("empty.jsonl"))
+    if r.returncode != 2 or "--input" not in r.stderr:
+        failures.append(f"--input mp3: {r.returncode} {r.stderr}")
+    assert not failures, failures
+
+
+def test_say_drops_language_switches():
+    """espeak-ng's cmn voice reads Latin words as English, marking the
+    switches "(en)" and "(cmn)": none of them is a phoneme of the output."""
+    if not HAVE_SAY:
+        raise tap.Skip("this build has no visemed say (no espeak-ng)")
+    d = path("say-cmn")
+    r = run("say", "--tts-voice", "cmn", "-o", d, "hello 你好 world")
+    assert r.returncode == 0, r.stderr
+    ph = timing_shapes.read_phonemes(os.path.join(d, "phonemes.jsonl"))
+    bad = [x for x in ph if x["p"].startswith("(") or not x["p"].strip("',:=%|\"")]
+    assert not bad, f"non-phonemes passed through: {bad}"
+    assert len(speech := timing_shapes.speech(ph)) >= 6, ph
+    assert "unknown" not in r.stderr, r.stderr
+
+
 tap.run([test_phonemes_from_the_audio, test_figure1_sequence, test_every_alphabet_same_visemes, test_textgrid_equals_jsonl,
          test_bilabials_close_lips_on_tts, test_arousal_monotonic_on_tts,
          test_onset_lead_and_tail, test_short_consonants_deleted, test_diphthong_split,
          test_emotions_differ, test_json_format_matches_csv,
          test_clip_stats_and_voice_profiles_on_tts, test_weights_in_range_and_smooth,
-         test_bad_input, test_warnings, test_say_cli])
+         test_bad_input, test_warnings, test_say_cli, test_timing_formats_render,
+         test_timing_formats_bad_input, test_say_drops_language_switches])

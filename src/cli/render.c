@@ -216,7 +216,7 @@ static enum vm_render_input sniff(const char *text, size_t len)
 	}
 }
 
-static void timing_warning(int record, const char *line, void *arg)
+static void timing_warning(int record, int err, const char *line, void *arg)
 {
 	const struct render *r = arg;
 	warn(r, "%s record %d: %s", r->phonemes_path, record, line);
@@ -288,7 +288,7 @@ static int open_inputs(struct render *r, const char *wav_path)
 		if (in == VM_RENDER_INPUT_AUTO)
 			in = sniff(text, len);
 	}
-	if (len == 0 && in != VM_RENDER_INPUT_TEXTGRID && in != VM_RENDER_INPUT_JSONL) {
+	if (text && len == 0) {
 		free(text);
 		return fail(r, -EINVAL, "%s: the file is empty (0 bytes): want phonemes or timings",
 			    r->phonemes_path);

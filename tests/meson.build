@@ -64,6 +64,9 @@ test('session',
 if lws_dep.found()
   test('serve', python, args: [files('test_serve.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+  # Timings of TTS engines and aligners over WebSocket (format in phonemes).
+  test('formats', python, args: [files('test_formats.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Output sets: every set on speech, and per consumer through a socket.
   test('outputs', python, args: [files('test_outputs.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

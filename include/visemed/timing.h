@@ -94,10 +94,13 @@ int vm_timing_new(const struct vm_timing_config *c, struct vm_timing **out, char
 		  size_t why_len);
 void vm_timing_free(struct vm_timing *t);
 
-/* Receives each refused record: its number and a one-line reason. */
-typedef void (*vm_timing_error_fn)(int record, const char *why, void *arg);
+/* Receives each refused record: its number, -ERANGE for a time (negative,
+ * out of order, an end before the start) or -EINVAL for anything else (a
+ * field missing or of the wrong type, an unknown viseme, an empty word, a
+ * line that is not JSON), and a one-line reason. */
+typedef void (*vm_timing_error_fn)(int record, int err, const char *why, void *arg);
 
-/* Decodes the records of `text` (numbered on from the previous call's).
+/* Decodes the records of `text` (numbered from 1 in each call).
  * The last mark of a viseme format is held back until the next push or
  * vm_timing_finish() gives its end.  Returns the number of phonemes ready
  * (vm_timing_take), or -EINVAL for a text that is not JSON at all or holds

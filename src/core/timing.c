@@ -64,7 +64,6 @@ struct vm_timing {
 	struct vm_timed_phone *ready;
 	size_t n_ready, cap_ready;
 	bool taken;
-	int records;	  /* numbered so far */
 	double last_s;	  /* the latest mark or word start accepted */
 	double last_end;  /* the end of the latest phoneme out */
 	bool have_visemes;
@@ -123,9 +122,9 @@ void vm_timing_free(struct vm_timing *t)
 	free(t);
 }
 
-static void reject(vm_timing_error_fn err, void *arg, int record, const char *fmt, ...)
-	__attribute__((format(printf, 4, 5)));
-static void reject(vm_timing_error_fn err, void *arg, int record, const char *fmt, ...)
+static void reject(vm_timing_error_fn err, void *arg, int record, int code, const char *fmt, ...)
+	__attribute__((format(printf, 5, 6)));
+static void reject(vm_timing_error_fn err, void *arg, int record, int code, const char *fmt, ...)
 {
 	if (!err)
 		return;
@@ -134,7 +133,7 @@ static void reject(vm_timing_error_fn err, void *arg, int record, const char *fm
 	va_start(ap, fmt);
 	vsnprintf(line, sizeof line, fmt, ap);
 	va_end(ap);
-	err(record, line, arg);
+	err(record, code, line, arg);
 }
 
 /* Appends one phoneme, clipped to start after the previous one. */
@@ -222,7 +221,7 @@ static int place_word(struct vm_timing *t, const char *word, double start_s, dou
 		s += l;
 	}
 	if (k == 0) {
-		reject(err, arg, record, "word '%.60s' has no pronunciation; skipped", word);
+		reject(err, arg, record, -EINVAL, "word '%.60s' has no pronunciation; skipped", word);
 		return 0;
 	}
 	double dur = end_s - start_s;
@@ -258,20 +257,20 @@ static int add_word(struct vm_timing *t, const char *word, double start_s, doubl
 	memcpy(w, word, n);
 	w[n] = '\0';
 	if (!n) {
-		reject(err, arg, record, "empty word; skipped");
+		reject(err, arg, record, -EINVAL, "empty word; skipped");
 		return 0;
 	}
 	if (!isfinite(start_s) || !isfinite(end_s) || start_s < 0) {
-		reject(err, arg, record, "word '%.60s': start must be a time >= 0 s; skipped", w);
+		reject(err, arg, record, -ERANGE, "word '%.60s': start must be a time >= 0 s; skipped", w);
 		return 0;
 	}
 	if (end_s < start_s) {
-		reject(err, arg, record, "word '%.60s' ends (%.3f s) before it starts (%.3f s); "
+		reject(err, arg, record, -ERANGE, "word '%.60s' ends (%.3f s) before it starts (%.3f s); "
 					 "skipped", w, end_s, start_s);
 		return 0;
 	}
 	if (start_s < t->last_s - MEND_S) {
-		reject(err, arg, record, "word '%.60s' starts at %.3f s, before the previous one "
+		reject(err, arg, record, -ERANGE, "word '%.60s' starts at %.3f s, before the previous one "
 					 "(%.3f s): out of order; skipped", w, start_s, t->last_s);
 		return 0;
 	}
@@ -298,11 +297,11 @@ static int add_mark(struct vm_timing *t, const char *text, bool word, double sta
 		    const char *unit, vm_timing_error_fn err, void *arg)
 {
 	if (!isfinite(start_s) || start_s < 0) {
-		reject(err, arg, record, "%s must be a time >= 0; skipped", unit);
+		reject(err, arg, record, -ERANGE, "%s must be a time >= 0; skipped", unit);
 		return 0;
 	}
 	if (start_s < t->last_s) {
-		reject(err, arg, record, "mark at %.3f s comes before the previous one (%.3f s): "
+		reject(err, arg, record, -ERANGE, "mark at %.3f s comes before the previous one (%.3f s): "
 					 "marks must be in time order; skipped", start_s, t->last_s);
 		return 0;
 	}
@@ -311,7 +310,7 @@ static int add_mark(struct vm_timing *t, const char *text, bool word, double sta
 		while (isspace((unsigned char)*p))
 			p++;
 		if (!*p) {
-			reject(err, arg, record, "empty word; skipped");
+			reject(err, arg, record, -EINVAL, "empty word; skipped");
 			return 0;
 		}
 	}
@@ -339,7 +338,7 @@ static int polly_record(struct vm_timing *t, const cJSON *o, int record, vm_timi
 	const cJSON *time = cJSON_GetObjectItemCaseSensitive(o, "time");
 	const cJSON *value = cJSON_GetObjectItemCaseSensitive(o, "value");
 	if (!cJSON_IsObject(o) || !cJSON_IsString(type)) {
-		reject(err, arg, record, "want a speech mark {\"time\", \"type\", \"value\"}; skipped");
+		reject(err, arg, record, -EINVAL, "want a speech mark {\"time\", \"type\", \"value\"}; skipped");
 		return 0;
 	}
 	const char *ty = type->valuestring;
@@ -347,14 +346,14 @@ static int polly_record(struct vm_timing *t, const cJSON *o, int record, vm_timi
 		return 0;
 	bool word = !strcmp(ty, "word");
 	if (!word && strcmp(ty, "viseme")) {
-		reject(err, arg, record, "unknown speech mark type '%.40s' (want viseme or word); "
+		reject(err, arg, record, -EINVAL, "unknown speech mark type '%.40s' (want viseme or word); "
 					 "skipped", ty);
 		return 0;
 	}
 	if (word && t->have_visemes)
 		return 0;
 	if (!cJSON_IsNumber(time) || !cJSON_IsString(value)) {
-		reject(err, arg, record, "\"time\" must be a number (ms) and \"value\" a string; "
+		reject(err, arg, record, -EINVAL, "\"time\" must be a number (ms) and \"value\" a string; "
 					 "skipped");
 		return 0;
 	}
@@ -364,7 +363,7 @@ static int polly_record(struct vm_timing *t, const cJSON *o, int record, vm_timi
 			if (!strcmp(polly_visemes[i].viseme, value->valuestring))
 				sampa = polly_visemes[i].sampa;
 		if (!sampa) {
-			reject(err, arg, record, "unknown Polly viseme '%.40s' (want one of p t S T f "
+			reject(err, arg, record, -EINVAL, "unknown Polly viseme '%.40s' (want one of p t S T f "
 						 "k i r s u @ a e E o O sil); skipped",
 			       value->valuestring);
 			return 0;
@@ -399,20 +398,24 @@ static int azure_record(struct vm_timing *t, const cJSON *o, int record, vm_timi
 	const cJSON *off = cJSON_GetObjectItem(o, "AudioOffset");
 	const cJSON *text = cJSON_GetObjectItem(o, "Text");
 	if (!cJSON_IsObject(o) || (!id && !text)) {
-		reject(err, arg, record, "want a viseme event {\"VisemeId\", \"AudioOffset\"} or a word "
+		reject(err, arg, record, -EINVAL, "want a viseme event {\"VisemeId\", \"AudioOffset\"} or a word "
 					 "boundary {\"AudioOffset\", \"Duration\", \"Text\"}; skipped");
 		return 0;
 	}
 	if (!cJSON_IsNumber(off)) {
-		reject(err, arg, record, "\"AudioOffset\" must be a number (100 ns ticks); skipped");
+		reject(err, arg, record, -EINVAL, "\"AudioOffset\" must be a number (100 ns ticks); skipped");
 		return 0;
 	}
 	double start_s = off->valuedouble * 1e-7;
 	if (id) {
 		double v = cJSON_IsNumber(id) ? id->valuedouble : -1;
 		if (!(v >= 0 && v <= 21 && v == floor(v))) {
-			reject(err, arg, record, "unknown Azure viseme id %s (want 0-21); skipped",
-			       cJSON_IsNumber(id) ? "out of range" : "(not a number)");
+			if (cJSON_IsNumber(id))
+				reject(err, arg, record, -EINVAL,
+				       "unknown Azure viseme id %g (want 0-21); skipped", v);
+			else
+				reject(err, arg, record, -EINVAL,
+				       "\"VisemeId\" must be a number (0-21); skipped");
 			return 0;
 		}
 		return add_mark(t, azure_visemes[(int)v], false, start_s, record,
@@ -428,7 +431,7 @@ static int azure_record(struct vm_timing *t, const cJSON *o, int record, vm_timi
 		   : cJSON_IsString(dur) ? timespan_s(dur->valuestring)
 					 : -1;
 	if (!cJSON_IsString(text) || !(d >= 0)) {
-		reject(err, arg, record, "a word boundary wants \"Text\" (a string) and \"Duration\" "
+		reject(err, arg, record, -EINVAL, "a word boundary wants \"Text\" (a string) and \"Duration\" "
 					 "(100 ns ticks); skipped");
 		return 0;
 	}
@@ -446,7 +449,7 @@ static int elevenlabs_record(struct vm_timing *t, const cJSON *o, int record,
 	int n = cJSON_GetArraySize(ch);
 	if (!cJSON_IsArray(ch) || !cJSON_IsArray(st) || !cJSON_IsArray(en) ||
 	    cJSON_GetArraySize(st) != n || cJSON_GetArraySize(en) != n) {
-		reject(err, arg, record, "an alignment wants \"characters\", "
+		reject(err, arg, record, -EINVAL, "an alignment wants \"characters\", "
 					 "\"character_start_times_seconds\" and "
 					 "\"character_end_times_seconds\" of one length; skipped");
 		return 0;
@@ -487,7 +490,7 @@ static int elevenlabs_record(struct vm_timing *t, const cJSON *o, int record,
 		}
 	}
 	if (bad)
-		reject(err, arg, record, "some characters are not strings with number times; "
+		reject(err, arg, record, -EINVAL, "some characters are not strings with number times; "
 					 "they were left out");
 	return 0;
 }
@@ -503,13 +506,13 @@ static int words_record(struct vm_timing *t, const cJSON *o, int record, vm_timi
 	const cJSON *st = cJSON_GetObjectItemCaseSensitive(o, "start");
 	const cJSON *en = cJSON_GetObjectItemCaseSensitive(o, "end");
 	if (!cJSON_IsObject(o) || !cJSON_IsString(w)) {
-		reject(err, arg, record, "want a word {\"word\", \"start\", \"end\"} (seconds); "
+		reject(err, arg, record, -EINVAL, "want a word {\"word\", \"start\", \"end\"} (seconds); "
 					 "skipped");
 		return 0;
 	}
 	if (!cJSON_IsNumber(st) || !cJSON_IsNumber(en)) {
 		/* WhisperX leaves out the times of words it cannot align */
-		reject(err, arg, record, "word '%.60s': \"start\" and \"end\" must be numbers "
+		reject(err, arg, record, -EINVAL, "word '%.60s': \"start\" and \"end\" must be numbers "
 					 "(seconds); skipped", w->valuestring);
 		return 0;
 	}
@@ -652,7 +655,7 @@ static int collect(struct records *r, const char *text, size_t len, int base,
 			if (!o || !blank(parse_end, e)) {
 				cJSON_Delete(o);
 				bad++;
-				reject(err, arg, base + line, "not valid JSON; skipped");
+				reject(err, arg, base + line, -EINVAL, "not valid JSON; skipped");
 			} else {
 				add_root(r, o);
 				add_item(r, o, base + line);
@@ -674,7 +677,7 @@ int vm_timing_push(struct vm_timing *t, const char *text, size_t len, vm_timing_
 	t->why = why;
 	t->why_len = why_len;
 	struct records r = {0};
-	int used = collect(&r, text, len, t->records, err, arg);
+	int used = collect(&r, text, len, 0, err, arg);
 	int e = 0;
 	if (r.oom) {
 		snprintf(why, why_len, "out of memory");
@@ -692,7 +695,6 @@ int vm_timing_push(struct vm_timing *t, const char *text, size_t len, vm_timing_
 		e = -EINVAL;
 		goto out;
 	}
-	t->records += used;
 	for (size_t i = 0; i < r.n && !t->have_visemes; i++)
 		t->have_visemes = t->c.format == VM_TIMING_POLLY   ? polly_is_viseme(r.item[i])
 				  : t->c.format == VM_TIMING_AZURE ? azure_is_viseme(r.item[i])

@@ -26,6 +26,7 @@
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
 #include "visemed/retarget.h"
+#include "visemed/timing.h"
 
 #define NS 1000000000LL
 #define MAX_ITEM_ERRORS 8
@@ -103,6 +104,12 @@ struct vm_session {
 	uint64_t analysed;  /* samples the pipeline has taken */
 	bool finished;      /* the pipeline has been told the audio ended */
 	void *paused;       /* the producer, while it is paused */
+	/* the producer's timings in a TTS engine's format (visemed/timing.h),
+	 * made by its first such `phonemes`: the decoder holds the last mark
+	 * until the next message or the end of the audio gives its end */
+	struct vm_timing *timing;
+	enum vm_timing_format timing_format;
+	char timing_voice[64];
 
 	int64_t now_ns; /* the time the call being handled was given, for the log */
 
@@ -207,6 +214,7 @@ void vm_session_free(struct vm_session *s)
 	for (int i = 0; i < MAX_STREAMS; i++)
 		stream_clear(&s->streams[i]);
 	vm_pipeline_free(s->p);
+	vm_timing_free(s->timing);
 	free(s->cons);
 	free(s->pending);
 	free(s);
@@ -380,10 +388,13 @@ static void finish_utterance(struct vm_session *s, const char *reason)
 
 /* Stops taking audio: the rest of the frames follow, then `ended`.  The
  * pipeline is told that the audio ended once it has taken all of it. */
+static void flush_timing(struct vm_session *s);
+
 static void end_audio(struct vm_session *s, const char *reason)
 {
 	if (s->state != RUNNING)
 		return;
+	flush_timing(s);
 	s->state = ENDING;
 	s->end_reason = reason;
 	vm_session_analyse(s);
@@ -820,6 +831,8 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 static int begin_utterance(struct vm_session *s, void *producer, const struct utterance *u,
 			   int64_t now, char *why, size_t why_len)
 {
+	vm_timing_free(s->timing);
+	s->timing = NULL;
 	struct vm_pipeline_config pc;
 	vm_pipeline_config_init(&pc, s->cfg.model, u->rate);
 	pc.fps = s->cfg.fps;
@@ -922,6 +935,148 @@ static enum vm_error_code event_error_code(int err)
 	}
 }
 
+/* The refusals of one `phonemes` message: MAX_ITEM_ERRORS errors, then a
+ * summary under their code (bad_field when their codes differ). */
+struct refusals {
+	struct vm_session *s;
+	void *conn; /* NULL: nobody to tell (counted only) */
+	int errors;
+	enum vm_error_code rest_code;
+	bool full; /* the queue is full: the rest is refused unread */
+};
+
+static void refuse(struct refusals *r, int item, enum vm_error_code code, const char *why)
+{
+	if (r->errors++ < MAX_ITEM_ERRORS) {
+		if (r->conn)
+			errorf(r->s, r->conn, code, "phonemes item %d: %s", item, why);
+		else
+			vm_metrics.rejected[code]++;
+		return;
+	}
+	vm_metrics.rejected[code]++;
+	/* the summary names the refusals' code when they share one */
+	if (r->errors == MAX_ITEM_ERRORS + 1)
+		r->rest_code = code;
+	else if (r->rest_code != code)
+		r->rest_code = VM_ERR_BAD_FIELD;
+}
+
+static void refusals_done(struct refusals *r)
+{
+	if (r->errors > MAX_ITEM_ERRORS && r->conn) {
+		/* each refused item is counted above: the summary is not */
+		char msg[96];
+		snprintf(msg, sizeof msg, "phonemes: %d more items refused",
+			 r->errors - MAX_ITEM_ERRORS);
+		send_error(r->s, r->conn, r->rest_code, msg, false);
+	}
+}
+
+/* One phoneme to the pipeline, or its refusal. */
+static void add_phoneme(struct vm_session *s, struct refusals *r, int item, enum vm_alphabet alpha,
+			const char *symbol, double start_s, double end_s)
+{
+	char why[160];
+	if (r->full) {
+		/* nothing more fits in this message: refused unread (a
+		 * message of 25k items must not cost other sessions their
+		 * frames) */
+		refuse(r, item, VM_ERR_QUEUE_FULL, vm_scheduler_error_text(-ENOSPC));
+		return;
+	}
+	enum vm_phone_class nearest = VM_PC_SILENCE;
+	vm_phone ph = vm_phone_decode(alpha, symbol, &nearest);
+	int e = vm_pipeline_phoneme(s->p, ph, nearest, start_s, end_s, NULL);
+	if (e < 0) {
+		r->full = e == -ENOSPC;
+		refuse(r, item, event_error_code(e), vm_scheduler_error_text(e));
+	} else if (ph == VM_PHONE_UNKNOWN) {
+		snprintf(why, sizeof why, "unknown %s phoneme '%.32s', used as %s",
+			 vm_alphabet_name(alpha), symbol, vm_phone_class_name(nearest));
+		refuse(r, item, VM_ERR_UNKNOWN_PHONEME, why);
+	}
+}
+
+/* The decoder's phonemes ready to the pipeline; item numbers from its
+ * record numbers (1-based). */
+static void take_timed(struct vm_session *s, struct refusals *r)
+{
+	const struct vm_timed_phone *ph;
+	size_t n = vm_timing_take(s->timing, &ph);
+	for (size_t i = 0; i < n; i++)
+		add_phoneme(s, r, ph[i].record - 1, ph[i].alphabet, ph[i].symbol, ph[i].start_s,
+			    ph[i].end_s);
+}
+
+static void timing_refused(int record, int err, const char *why, void *arg)
+{
+	refuse(arg, record - 1, err == -ERANGE ? VM_ERR_BAD_TIME : VM_ERR_BAD_FIELD, why);
+}
+
+/* The held mark ends with the audio. */
+static void flush_timing(struct vm_session *s)
+{
+	if (!s->timing || !s->p)
+		return;
+	struct refusals r = {.s = s, .conn = s->producer};
+	if (vm_timing_finish(s->timing, s->rate > 0 ? (double)s->samples / s->rate : 0.0) >= 0)
+		take_timed(s, &r);
+	refusals_done(&r);
+}
+
+/* A `phonemes` message in a TTS engine's or an aligner's format: its
+ * records (the `items`) through the session's decoder. */
+static void timed_phonemes(struct vm_session *s, void *conn, const cJSON *o,
+			   enum vm_timing_format f, const cJSON *items)
+{
+	bool ok = true;
+	const char *voice = field_string(s, conn, o, "phonemes", "voice", &ok);
+	if (!ok)
+		return;
+	if (voice && (strlen(voice) >= sizeof s->timing_voice || !voice[0])) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: voice must be an espeak-ng voice name "
+						  "(1-63 bytes)");
+		return;
+	}
+	struct refusals r = {.s = s, .conn = conn};
+	if (s->timing && (s->timing_format != f ||
+			  strcmp(s->timing_voice, voice ? voice : ""))) {
+		/* another format: the held mark of the old one ends here */
+		if (vm_timing_finish(s->timing, 0.0) >= 0)
+			take_timed(s, &r);
+		vm_timing_free(s->timing);
+		s->timing = NULL;
+	}
+	char why[300];
+	if (!s->timing) {
+		snprintf(s->timing_voice, sizeof s->timing_voice, "%s", voice ? voice : "");
+		struct vm_timing_config c;
+		vm_timing_config_init(&c, f);
+		c.voice = s->timing_voice[0] ? s->timing_voice : NULL;
+		if (vm_timing_new(&c, &s->timing, why, sizeof why) < 0) {
+			errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: %s", why);
+			refusals_done(&r);
+			return;
+		}
+		s->timing_format = f;
+	}
+	char *text = cJSON_PrintUnformatted(items);
+	if (!text) {
+		errorf(s, conn, VM_ERR_QUEUE_FULL, "phonemes: out of memory");
+		refusals_done(&r);
+		return;
+	}
+	int e = vm_timing_push(s->timing, text, strlen(text), timing_refused, &r, why, sizeof why);
+	free(text);
+	if (e == -ENOSYS || e == -ENOENT || e == -EIO)
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "phonemes: %s", why);
+	else if (e < 0 && cJSON_GetArraySize(items) > 0)
+		errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: %s", why);
+	take_timed(s, &r);
+	refusals_done(&r);
+}
+
 static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
 {
 	if (!is_producer(s, conn, "phonemes"))
@@ -934,8 +1089,10 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_
 	}
 	s->last_input_ns = now;
 	enum vm_alphabet alpha = VM_ALPHA_SAMPA;
+	enum vm_timing_format format = VM_TIMING_ITEMS;
 	bool ok = true;
 	const char *an = field_string(s, conn, o, "phonemes", "alphabet", &ok);
+	const char *fn = ok ? field_string(s, conn, o, "phonemes", "format", &ok) : NULL;
 	if (!ok)
 		return;
 	if (an && vm_alphabet_from_name(an, &alpha) < 0) {
@@ -943,72 +1100,42 @@ static void on_phonemes(struct vm_session *s, void *conn, const cJSON *o, int64_
 		       "phonemes: alphabet '%.40s' is not sampa, xsampa, arpabet, ipa or espeak", an);
 		return;
 	}
-	const cJSON *items = cJSON_GetObjectItemCaseSensitive(o, "items"), *it;
-	if (!cJSON_IsArray(items)) {
-		errorf(s, conn, VM_ERR_BAD_FIELD, "phonemes: items must be an array of "
-						  "{\"p\", \"start\", \"end\"}");
+	if (fn && vm_timing_format_from_name(fn, &format) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD,
+		       "phonemes: format '%.40s' is not items, polly, azure or words", fn);
 		return;
 	}
-	int i = 0, errors = 0;
-	bool full = false;
-	enum vm_error_code rest_code = VM_ERR_BAD_FIELD;
+	const cJSON *items = cJSON_GetObjectItemCaseSensitive(o, "items"), *it;
+	if (!cJSON_IsArray(items)) {
+		errorf(s, conn, VM_ERR_BAD_FIELD,
+		       format == VM_TIMING_ITEMS
+			       ? "phonemes: items must be an array of {\"p\", \"start\", \"end\"}"
+			       : "phonemes: items must be an array of the format's records");
+		return;
+	}
+	if (format != VM_TIMING_ITEMS) {
+		timed_phonemes(s, conn, o, format, items);
+		return;
+	}
+	struct refusals r = {.s = s, .conn = conn};
+	int i = 0;
 	cJSON_ArrayForEach(it, items)
 	{
 		const cJSON *p = cJSON_GetObjectItemCaseSensitive(it, "p");
 		const cJSON *st = cJSON_GetObjectItemCaseSensitive(it, "start");
 		const cJSON *en = cJSON_GetObjectItemCaseSensitive(it, "end");
-		enum vm_error_code code = VM_ERR_COUNT;
-		char why[160] = "";
-		if (full) {
-			/* nothing more fits in this message: refused unread
-			 * (a message of 25k items must not cost other
-			 * sessions their frames) */
-			code = VM_ERR_QUEUE_FULL;
-			snprintf(why, sizeof why, "%s", vm_scheduler_error_text(-ENOSPC));
-		} else if (!cJSON_IsObject(it) || !cJSON_IsString(p)) {
-			code = VM_ERR_BAD_FIELD;
-			snprintf(why, sizeof why, "p must be a string");
-		} else if (!cJSON_IsNumber(st) || !cJSON_IsNumber(en)) {
-			code = VM_ERR_BAD_TIME;
-			snprintf(why, sizeof why, "start and end must be numbers (seconds)");
-		} else {
-			enum vm_phone_class nearest = VM_PC_SILENCE;
-			vm_phone ph = vm_phone_decode(alpha, p->valuestring, &nearest);
-			int e = vm_pipeline_phoneme(s->p, ph, nearest, st->valuedouble,
-						    en->valuedouble, NULL);
-			if (e < 0) {
-				code = event_error_code(e);
-				full = e == -ENOSPC;
-				snprintf(why, sizeof why, "%s", vm_scheduler_error_text(e));
-			} else if (ph == VM_PHONE_UNKNOWN) {
-				code = VM_ERR_UNKNOWN_PHONEME;
-				snprintf(why, sizeof why, "unknown %s phoneme '%.32s', used as %s",
-					 vm_alphabet_name(alpha), p->valuestring,
-					 vm_phone_class_name(nearest));
-			}
-		}
-		if (code != VM_ERR_COUNT) {
-			if (errors++ < MAX_ITEM_ERRORS) {
-				errorf(s, conn, code, "phonemes item %d: %s", i, why);
-			} else {
-				vm_metrics.rejected[code]++;
-				/* the summary names the refusals' code when
-				 * they share one */
-				if (errors == MAX_ITEM_ERRORS + 1)
-					rest_code = code;
-				else if (rest_code != code)
-					rest_code = VM_ERR_BAD_FIELD;
-			}
-		}
+		if (r.full)
+			refuse(&r, i, VM_ERR_QUEUE_FULL, vm_scheduler_error_text(-ENOSPC));
+		else if (!cJSON_IsObject(it) || !cJSON_IsString(p))
+			refuse(&r, i, VM_ERR_BAD_FIELD, "p must be a string");
+		else if (!cJSON_IsNumber(st) || !cJSON_IsNumber(en))
+			refuse(&r, i, VM_ERR_BAD_TIME, "start and end must be numbers (seconds)");
+		else
+			add_phoneme(s, &r, i, alpha, p->valuestring, st->valuedouble,
+				    en->valuedouble);
 		i++;
 	}
-	if (errors > MAX_ITEM_ERRORS) {
-		/* each refused item is counted above: the summary is not */
-		char msg[96];
-		snprintf(msg, sizeof msg, "phonemes: %d more items refused",
-			 errors - MAX_ITEM_ERRORS);
-		send_error(s, conn, rest_code, msg, false);
-	}
+	refusals_done(&r);
 }
 
 /* {"type":"output","output":NAME}: this consumer's own set from now on

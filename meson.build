@@ -31,10 +31,11 @@ uring_dep = dependency('liburing', required: get_option('io_uring'))
 liblo_dep = dependency('liblo', required: get_option('vmc'))
 # The phone recogniser (include/visemed/recognise.h): PocketSphinx's allphone
 # search; without it recognise_none.c, whose constructor says what to install.
-# libsoxr resamples whole files for the forced aligner; the recogniser
+# libsoxr resamples whole files for the forced aligner and the audio files
+# the program reads outside 8-48 kHz (src/cli/wav.c); the recogniser
 # resamples on its own, with less latency (recognise_pocketsphinx.c says why).
 pocketsphinx_dep = dependency('pocketsphinx', required: get_option('recognise'))
-soxr_dep = dependency('soxr', required: get_option('recognise'))
+soxr_dep = dependency('soxr', required: get_option('recognise').enabled())
 python = find_program('/usr/bin/python3', 'python3')
 
 # -Dfuzz=true: every object instrumented for libFuzzer's coverage, and the

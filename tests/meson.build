@@ -54,6 +54,10 @@ test('pipeline',
 test('cli-render', python, args: [files('test_cli_render.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
 
+# Audio files of every format libsndfile reads, made with sox, lame, opusenc.
+test('audio-files', python, args: [files('test_audio_files.py')],
+  env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+
 test('session',
   executable('test-session', 'test_session.c',
     dependencies: [session_dep, cmocka_dep, threads_dep], link_with: alloc_count),

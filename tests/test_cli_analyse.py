@@ -88,25 +88,46 @@ def test_not_a_wav():
     expect_error(["analyse", path], ["text.wav", "not"])
 
 
+def expect_warning(args, words):
+    r = run(*args)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("visemed analyse: warning: "), lines
+    for w in words:
+        assert w in lines[0], f"{w!r} not in {lines[0]!r}"
+    return r.stdout
+
+
 def test_stereo():
+    """Several channels are averaged to one, with a warning."""
     path = os.path.join(TMP, "stereo.wav")
     write_wav(path, 16000, [0] * 3200, channels=2)
-    expect_error(["analyse", path], ["2 channels", "mono"])
+    out = expect_warning(["analyse", path], ["2 channels averaged to mono"])
+    assert out.count("\n") > 10
 
 
-def test_unsupported_encoding():
-    path = os.path.join(TMP, "pcm24.wav")
-    write_wav(path, 16000, [0] * 1600, width=3)
-    expect_error(["analyse", path], ["24-bit", "16-bit PCM or 32-bit float"])
-    path = os.path.join(TMP, "pcm8.wav")
-    write_wav(path, 16000, [0] * 1600, width=1)
-    expect_error(["analyse", path], ["8-bit"])
+def test_other_encodings():
+    """24-bit and 8-bit PCM are read as they are, without a note."""
+    for name, width in (("pcm24.wav", 3), ("pcm8.wav", 1)):
+        path = os.path.join(TMP, name)
+        write_wav(path, 16000, [0] * 1600, width=width)
+        r = run("analyse", path)
+        assert r.returncode == 0 and r.stderr == "", r.stderr
+        assert r.stdout.startswith("time_s,")
 
 
-def test_unsupported_rate():
+def test_rates_outside_the_pipeline():
+    """96 kHz is resampled to 48 kHz and 4 kHz to 8 kHz, with a warning; a
+    rate that is no speech audio is refused."""
     path = os.path.join(TMP, "r96k.wav")
     write_wav(path, 96000, [0] * 9600)
-    expect_error(["analyse", path], ["96000 Hz"])
+    expect_warning(["analyse", path], ["96000 Hz resampled to 48000 Hz"])
+    path = os.path.join(TMP, "r4k.wav")
+    write_wav(path, 4000, [0] * 4000)
+    expect_warning(["analyse", path], ["4000 Hz resampled to 8000 Hz"])
+    path = os.path.join(TMP, "r500.wav")
+    write_wav(path, 500, [0] * 500)
+    expect_error(["analyse", path], ["500 Hz", "not speech audio"])
 
 
 def test_empty_files():
@@ -128,5 +149,5 @@ def test_usage_errors():
 
 
 tap.run([test_help, test_real_voice_prompt, test_output_file_and_options, test_missing_file,
-         test_not_a_wav, test_stereo, test_unsupported_encoding, test_unsupported_rate,
+         test_not_a_wav, test_stereo, test_other_encodings, test_rates_outside_the_pipeline,
          test_empty_files, test_usage_errors])

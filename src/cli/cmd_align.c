@@ -15,7 +15,8 @@
 static const char usage[] =
 	"usage: visemed align [OPTIONS] AUDIO.wav\n"
 	"\n"
-	"The phonemes recognised in a mono WAV (English phones),\n"
+	"The phonemes recognised in an audio file (English phones; WAV, FLAC,\n"
+	"Ogg, Opus, MP3 ...),\n"
 	"or with --text its transcript's phonemes aligned to it, in ARPAbet with\n"
 	"their times: JSON lines {\"p\": \"AA\", \"start\": 0.12, \"end\": 0.19}\n"
 	"(seconds), or a Praat TextGrid with one tier \"phones\".\n"
@@ -76,6 +77,8 @@ static int recognise_file(const char *path, const char *text, const char *method
 		vm_cli_error("align", "%s: %s", path, why);
 		return e;
 	}
+	if (vm_wav_note(w))
+		fprintf(stderr, "visemed align: warning: %s: %s\n", path, vm_wav_note(w));
 	*duration_s = (double)vm_wav_frames(w) / vm_wav_rate_hz(w);
 	if (text) {
 		e = vm_align_wav(w, text, align_warning, NULL, &ph->v, &ph->n, why, sizeof why);

@@ -12,8 +12,8 @@
 static const char usage[] =
 	"usage: visemed analyse [OPTIONS] AUDIO.wav\n"
 	"\n"
-	"Prints the pitch and intensity track of a mono WAV (16-bit PCM or 32-bit\n"
-	"float, 8-48 kHz) as CSV: time_s,f0_hz,voiced,intensity_db, one row per\n"
+	"Prints the pitch and intensity track of an audio file (WAV, FLAC, Ogg,\n"
+	"Opus, MP3 ...; channels averaged, resampled to 8-48 kHz) as CSV: time_s,f0_hz,voiced,intensity_db, one row per\n"
 	"10 ms hop.  time_s is the centre of the analysis window; f0_hz is 0 when\n"
 	"the frame is unvoiced; intensity_db is dB re 2e-5 with full scale as one\n"
 	"unit of pressure (a full-scale sine reads 90.97 dB; silence -300).\n"
@@ -70,6 +70,8 @@ int vm_cmd_analyse(int argc, char **argv)
 		vm_cli_error("analyse", "%s: %s", path, why);
 		return 1;
 	}
+	if (vm_wav_note(wav))
+		fprintf(stderr, "visemed analyse: warning: %s: %s\n", path, vm_wav_note(wav));
 	struct vm_analyser_config cfg;
 	vm_analyser_config_init(&cfg, vm_wav_rate_hz(wav));
 	cfg.f0_min_hz = f0_min;

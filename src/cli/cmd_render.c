@@ -13,7 +13,9 @@
 static const char usage[] =
 	"usage: visemed render [OPTIONS] AUDIO.wav [PHONEMES]\n"
 	"\n"
-	"Viseme weights for a mono WAV and its phonemes, frame k at time k/fps,\n"
+	"Viseme weights for an audio file (any libsndfile reads: WAV, FLAC, Ogg,\n"
+	"Opus, MP3; channels averaged, resampled to 8-48 kHz) and its phonemes,\n"
+	"frame k at time k/fps,\n"
 	"computed exactly as visemed serve would stream them.  PHONEMES is JSON\n"
 	"lines {\"p\": \"h\", \"start\": 0.00, \"end\": 0.05} (seconds) or a Praat\n"
 	"TextGrid (the \"phones\" tier, as the Montreal Forced Aligner writes).\n"

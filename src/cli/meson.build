@@ -5,6 +5,11 @@ cli_sources = files('main.c', 'cli.c', 'wav.c', 'render.c',
   'cmd_analyse.c', 'cmd_render.c', 'cmd_align.c') + phoneme_file_c
 cli_deps = [core_dep, sndfile_dep, cjson_dep]
 cli_args = []
+# libsoxr resamples files outside the pipeline's 8-48 kHz (wav.c)
+if soxr_dep.found()
+  cli_deps += soxr_dep
+  cli_args += '-DVM_HAVE_SOXR=1'
+endif
 if espeak_dep.found()
   cli_sources += files('tts.c', 'cmd_say.c')
   cli_deps += espeak_dep

@@ -150,6 +150,8 @@ static int open_inputs(struct render *r, const char *wav_path)
 	int e = vm_wav_open(wav_path, &r->wav, inner, sizeof inner);
 	if (e < 0)
 		return fail(r, e, "%s: %s", wav_path, inner);
+	if (vm_wav_note(r->wav))
+		warn(r, "%s: %s", wav_path, vm_wav_note(r->wav));
 	r->rate = vm_wav_rate_hz(r->wav);
 	r->total = vm_wav_frames(r->wav);
 	r->duration_s = (double)r->total / r->rate;

@@ -1,42 +1,52 @@
-/* visemed — WAV files through libsndfile. */
+/* visemed — audio files through libsndfile (see wav.h).
+ *
+ * Decoding is libsndfile's (its MPEG, Vorbis, Opus and FLAC codecs in
+ * Debian 12's 1.2); this file averages the channels to one and, for a rate
+ * the pipeline does not take, resamples with libsoxr as the samples are
+ * read, so that a long file is never held whole. */
 #include <errno.h>
+#include <math.h>
 #include <sndfile.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
+
+#ifdef VM_HAVE_SOXR
+#include <soxr.h>
+#endif
 
 #include "wav.h"
+
+#define BLOCK_FRAMES 4096 /* frames decoded at a time */
+#define MAX_CHANNELS 64
 
 struct vm_wav {
 	SNDFILE *f;
 	SF_INFO info;
+	int out_rate;
+	uint64_t out_frames; /* promised by vm_wav_frames */
+	uint64_t given;      /* returned so far */
+	float *in;           /* BLOCK_FRAMES * channels, interleaved */
+	float *mono;         /* BLOCK_FRAMES: downmixed, waiting for the resampler */
+	size_t mono_len, mono_pos;
+	bool in_end; /* the decoder has given everything */
+#ifdef VM_HAVE_SOXR
+	soxr_t soxr; /* NULL: no resampling */
+#endif
+	bool flushed;
+	char note[160];
 };
 
-static const char *subtype_name(int sub)
+/* A file that starts with bytes no decoder knows: said in words. */
+static const char *unreadable(const char *path)
 {
-	switch (sub) {
-	case SF_FORMAT_PCM_U8:
-		return "8-bit unsigned PCM";
-	case SF_FORMAT_PCM_S8:
-		return "8-bit PCM";
-	case SF_FORMAT_PCM_24:
-		return "24-bit PCM";
-	case SF_FORMAT_PCM_32:
-		return "32-bit integer PCM";
-	case SF_FORMAT_DOUBLE:
-		return "64-bit float";
-	case SF_FORMAT_ULAW:
-		return "u-law";
-	case SF_FORMAT_ALAW:
-		return "A-law";
-	case SF_FORMAT_IMA_ADPCM:
-	case SF_FORMAT_MS_ADPCM:
-		return "ADPCM";
-	case SF_FORMAT_GSM610:
-		return "GSM 6.10";
-	default:
-		return "a compressed encoding";
-	}
+	const char *dot = strrchr(path, '.');
+	if (dot && (!strcasecmp(dot, ".mp3") || !strcasecmp(dot, ".mpga")))
+		return "not a readable MP3 file (corrupt, or not MPEG audio)";
+	return "not an audio file libsndfile can read (WAV, FLAC, Ogg Vorbis, Opus, MP3, AIFF "
+	       "...)";
 }
 
 int vm_wav_open(const char *path, struct vm_wav **out, char *why, size_t why_len)
@@ -56,68 +66,171 @@ int vm_wav_open(const char *path, struct vm_wav **out, char *why, size_t why_len
 	int c = fgetc(probe);
 	fclose(probe);
 	if (c == EOF) {
-		snprintf(why, why_len, "empty file (no audio)");
+		snprintf(why, why_len, "empty file (0 bytes, no audio)");
 		free(w);
 		return -EINVAL;
 	}
 	w->f = sf_open(path, SFM_READ, &w->info);
 	if (!w->f) {
-		snprintf(why, why_len, "not a readable WAV file (%s)", sf_strerror(NULL));
+		/* libsndfile's reason after a decoder gave up on a file that
+		 * opened ("does not exist or is not a regular file") misleads */
+		const char *detail = sf_strerror(NULL);
+		if (strstr(detail, "regular file"))
+			snprintf(why, why_len, "%s", unreadable(path));
+		else
+			snprintf(why, why_len, "%s: %s", unreadable(path), detail);
 		free(w);
 		return -EINVAL;
 	}
-	int major = w->info.format & SF_FORMAT_TYPEMASK;
-	int sub = w->info.format & SF_FORMAT_SUBMASK;
-	const char *bad = NULL;
-	char buf[160];
-	if (major != SF_FORMAT_WAV && major != SF_FORMAT_WAVEX && major != SF_FORMAT_RF64) {
-		bad = "not a WAV file (visemed reads WAV only)";
-	} else if (w->info.channels != 1) {
-		snprintf(buf, sizeof buf, "%d channels; visemed needs mono audio (e.g. sox IN -c 1 OUT)",
-			 w->info.channels);
-		bad = buf;
-	} else if (sub != SF_FORMAT_PCM_16 && sub != SF_FORMAT_FLOAT) {
-		snprintf(buf, sizeof buf, "unsupported encoding %s; use 16-bit PCM or 32-bit float",
-			 subtype_name(sub));
-		bad = buf;
-	} else if (w->info.samplerate < 8000 || w->info.samplerate > 48000) {
-		snprintf(buf, sizeof buf, "sample rate %d Hz is outside 8000-48000 Hz",
-			 w->info.samplerate);
-		bad = buf;
-	} else if (w->info.frames <= 0) {
-		bad = "no audio (zero samples)";
+	int e = -EINVAL;
+	int ch = w->info.channels, rate = w->info.samplerate;
+	if (ch < 1 || ch > MAX_CHANNELS) {
+		snprintf(why, why_len, "%d channels; visemed reads 1 to %d", ch, MAX_CHANNELS);
+		goto fail;
 	}
-	if (bad) {
-		snprintf(why, why_len, "%s", bad);
-		sf_close(w->f);
-		free(w);
-		return -EINVAL;
+	if (rate < 1000 || rate > 384000) {
+		snprintf(why, why_len, "sample rate %d Hz is not speech audio (1000-384000 Hz)",
+			 rate);
+		goto fail;
 	}
+	if (w->info.frames <= 0 || w->info.frames == SF_COUNT_MAX) {
+		snprintf(why, why_len, "no audio (zero samples)");
+		goto fail;
+	}
+	w->out_rate = rate < VM_WAV_MIN_RATE_HZ ? VM_WAV_MIN_RATE_HZ
+		      : rate > VM_WAV_MAX_RATE_HZ ? VM_WAV_MAX_RATE_HZ
+						  : rate;
+	w->out_frames = (uint64_t)w->info.frames;
+	if (w->out_rate != rate)
+		w->out_frames = (uint64_t)llround((double)w->info.frames * w->out_rate / rate);
+	w->in = malloc((size_t)BLOCK_FRAMES * (size_t)ch * sizeof *w->in);
+	w->mono = malloc(BLOCK_FRAMES * sizeof *w->mono);
+	if (!w->in || !w->mono) {
+		snprintf(why, why_len, "out of memory");
+		e = -ENOMEM;
+		goto fail;
+	}
+	if (w->out_rate != rate) {
+#ifdef VM_HAVE_SOXR
+		/* HQ: 20-bit precision, a passband to 91% of the lower
+		 * Nyquist, linear phase, so that the frames keep their time */
+		soxr_io_spec_t io = soxr_io_spec(SOXR_FLOAT32_I, SOXR_FLOAT32_I);
+		soxr_quality_spec_t q = soxr_quality_spec(SOXR_HQ, 0);
+		soxr_error_t se;
+		w->soxr = soxr_create(rate, w->out_rate, 1, &se, &io, &q, NULL);
+		if (!w->soxr) {
+			snprintf(why, why_len, "cannot resample %d Hz to %d Hz: %s", rate,
+				 w->out_rate, se ? se : "libsoxr failed");
+			goto fail;
+		}
+#else
+		snprintf(why, why_len, "sample rate %d Hz is outside 8000-48000 Hz and this build "
+				       "has no libsoxr to resample it (sox IN -r 48000 OUT)", rate);
+		goto fail;
+#endif
+	}
+	size_t at = 0;
+	if (ch > 1)
+		at += (size_t)snprintf(w->note, sizeof w->note, "%d channels averaged to mono", ch);
+	if (w->out_rate != rate)
+		snprintf(w->note + at, sizeof w->note - at, "%s%d Hz resampled to %d Hz",
+			 at ? "; " : "", rate, w->out_rate);
 	*out = w;
 	return 0;
+fail:
+	vm_wav_close(w);
+	return e;
 }
 
 double vm_wav_rate_hz(const struct vm_wav *w)
 {
-	return w->info.samplerate;
+	return w->out_rate;
 }
 
 uint64_t vm_wav_frames(const struct vm_wav *w)
 {
-	return (uint64_t)w->info.frames;
+	return w->out_frames;
+}
+
+const char *vm_wav_note(const struct vm_wav *w)
+{
+	return w->note[0] ? w->note : NULL;
+}
+
+/* Up to n frames of the file, averaged to mono, into x.  0 at its end (or
+ * at a decoding error: the audio before it is kept). */
+static size_t decode(struct vm_wav *w, float *x, size_t n)
+{
+	if (w->in_end)
+		return 0;
+	if (n > BLOCK_FRAMES)
+		n = BLOCK_FRAMES;
+	int ch = w->info.channels;
+	sf_count_t k = sf_readf_float(w->f, ch == 1 ? x : w->in, (sf_count_t)n);
+	if (k <= 0) {
+		w->in_end = true;
+		return 0;
+	}
+	if (ch > 1) {
+		for (sf_count_t i = 0; i < k; i++) {
+			float sum = 0;
+			for (int j = 0; j < ch; j++)
+				sum += w->in[(size_t)i * (size_t)ch + (size_t)j];
+			x[i] = sum / (float)ch;
+		}
+	}
+	return (size_t)k;
 }
 
 size_t vm_wav_read(struct vm_wav *w, float *x, size_t n)
 {
-	sf_count_t k = sf_read_float(w->f, x, (sf_count_t)n);
-	return k > 0 ? (size_t)k : 0;
+	if (w->given >= w->out_frames)
+		return 0;
+	if (n > w->out_frames - w->given)
+		n = (size_t)(w->out_frames - w->given);
+	size_t got = 0;
+#ifdef VM_HAVE_SOXR
+	if (w->soxr) {
+		while (got == 0 && !w->flushed) {
+			if (w->mono_pos == w->mono_len && !w->in_end) {
+				w->mono_len = decode(w, w->mono, BLOCK_FRAMES);
+				w->mono_pos = 0;
+			}
+			size_t idone = 0, odone = 0;
+			bool last = w->mono_pos == w->mono_len && w->in_end;
+			soxr_process(w->soxr, last ? NULL : w->mono + w->mono_pos,
+				     w->mono_len - w->mono_pos, &idone, x, n, &odone);
+			w->mono_pos += idone;
+			got = odone;
+			if (last && odone == 0)
+				w->flushed = true;
+		}
+	} else
+#endif
+		got = decode(w, x, n);
+	if (got == 0) {
+		/* the resampler's rounding, or a decoder that gave less than
+		 * it announced: silence to the promised length */
+		got = n;
+		memset(x, 0, n * sizeof *x);
+		if (!w->flushed && !w->in_end)
+			got = 0;
+	}
+	w->given += got;
+	return got;
 }
 
 void vm_wav_close(struct vm_wav *w)
 {
 	if (!w)
 		return;
-	sf_close(w->f);
+#ifdef VM_HAVE_SOXR
+	soxr_delete(w->soxr);
+#endif
+	if (w->f)
+		sf_close(w->f);
+	free(w->in);
+	free(w->mono);
 	free(w);
 }
 

@@ -71,6 +71,9 @@ if lws_dep.found()
   # Output sets: every set on speech, and per consumer through a socket.
   test('outputs', python, args: [files('test_outputs.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # G.711 audio and speech from text (speak) through a socket.
+  test('speak', python, args: [files('test_speak.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # The attacks of the adversarial run, one regression test each.
   test('attacks', python, args: [files('test_attacks.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

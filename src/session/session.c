@@ -39,7 +39,41 @@
 #define PENDING_ROOM 4096
 
 enum state { IDLE, RUNNING, ENDING };
-enum encoding { S16LE, F32LE };
+enum encoding { S16LE, F32LE, MULAW, ALAW };
+
+static const char *const encoding_names[] = {"s16le", "f32le", "mulaw", "alaw"};
+
+/* Bytes per sample. */
+static size_t enc_width(enum encoding e)
+{
+	return e == S16LE ? 2 : e == F32LE ? 4 : 1;
+}
+
+/* G.711 (ITU-T G.711, 1988): a byte to its 16-bit linear value, one table
+ * per law, filled once (main thread, vm_session_new) so that decoding is a
+ * lookup and never allocates. */
+static int16_t law_table[2][256];
+static bool law_ready;
+
+static void law_tables_init(void)
+{
+	if (law_ready)
+		return;
+	for (int b = 0; b < 256; b++) {
+		/* mu-law: the byte is sent inverted; 4 mantissa bits, 3
+		 * exponent bits, a bias of 0x84 (33 in 14-bit units) */
+		int u = ~b & 0xff;
+		int t = (((u & 0x0f) << 3) + 0x84) << ((u & 0x70) >> 4);
+		law_table[0][b] = (int16_t)((u & 0x80) ? 0x84 - t : t - 0x84);
+		/* A-law: every other bit inverted (0x55); segment 0 is linear */
+		int a = b ^ 0x55;
+		int seg = (a & 0x70) >> 4;
+		int v = (a & 0x0f) << 4;
+		v = seg ? (v + 0x108) << (seg - 1) : v + 8;
+		law_table[1][b] = (int16_t)((a & 0x80) ? v : -v);
+	}
+	law_ready = true;
+}
 
 struct consumer {
 	void *conn;
@@ -176,6 +210,7 @@ static void errorf(struct vm_session *s, void *conn, enum vm_error_code e, const
 
 int vm_session_new(const char *id, const struct vm_session_config *c, struct vm_session **out)
 {
+	law_tables_init();
 	struct vm_session *s = calloc(1, sizeof *s);
 	if (!s)
 		return -ENOMEM;
@@ -727,8 +762,13 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 	const char *enc = field_string(s, conn, o, "start", "encoding", &ok);
 	if (!ok)
 		return;
-	if (!enc || (strcmp(enc, "s16le") && strcmp(enc, "f32le"))) {
-		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: encoding must be \"s16le\" or \"f32le\"");
+	int enc_i = -1;
+	for (int i = 0; enc && i < (int)(sizeof encoding_names / sizeof *encoding_names); i++)
+		if (!strcmp(enc, encoding_names[i]))
+			enc_i = i;
+	if (enc_i < 0) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "start: encoding must be \"s16le\", \"f32le\", "
+						    "\"mulaw\" or \"alaw\" (G.711)");
 		return;
 	}
 	if (!field_number(s, conn, o, "channels", 0, 64, &channels))
@@ -795,7 +835,7 @@ static void on_start(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 	const cJSON *jf = cJSON_GetObjectItemCaseSensitive(o, "frames");
 	struct utterance u = {
 		.rate = rate,
-		.enc = strcmp(enc, "s16le") ? F32LE : S16LE,
+		.enc = (enum encoding)enc_i,
 		.emotion = emo,
 		.profile = profile,
 		.asap = pacing && !strcmp(pacing, "asap"),
@@ -1143,11 +1183,16 @@ void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t l
 /* Runs the pipeline over samples in the utterance's encoding. */
 static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
 {
-	size_t width = s->enc == S16LE ? 2 : 4;
+	size_t width = enc_width(s->enc);
 	while (n_samples) {
 		size_t k = n_samples < CONV_SAMPLES ? n_samples : CONV_SAMPLES;
 		/* little-endian host (x86, arm): the bytes are the samples */
-		if (s->enc == S16LE) {
+		if (s->enc == MULAW || s->enc == ALAW) {
+			const int16_t *law = law_table[s->enc == ALAW];
+			for (size_t i = 0; i < k; i++)
+				s->conv.s16[i] = law[p[i]];
+			vm_pipeline_push_s16(s->p, s->conv.s16, k);
+		} else if (s->enc == S16LE) {
 			memcpy(s->conv.s16, p, k * width);
 			vm_pipeline_push_s16(s->p, s->conv.s16, k);
 		} else {
@@ -1188,7 +1233,7 @@ size_t vm_session_analyse(struct vm_session *s)
 {
 	if (s->state == IDLE)
 		return 0;
-	size_t width = s->enc == S16LE ? 2 : 4;
+	size_t width = enc_width(s->enc);
 	size_t k = analysable(s, s->pending_len / width);
 	if (k) {
 		analyse_samples(s, s->pending, k);
@@ -1209,7 +1254,7 @@ size_t vm_session_analyse(struct vm_session *s)
  * allow; the producer is paused while the buffer is nearly full. */
 static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
 {
-	size_t width = s->enc == S16LE ? 2 : 4, bytes = n_samples * width;
+	size_t width = enc_width(s->enc), bytes = n_samples * width;
 	s->samples += n_samples;
 	if (s->pending_len + bytes > PENDING_BYTES)
 		vm_session_analyse(s); /* make room, as far as the frames allow */
@@ -1254,7 +1299,7 @@ void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t
 		s->have_t0 = true;
 		s->t0_ns = now;
 	}
-	size_t width = s->enc == S16LE ? 2 : 4;
+	size_t width = enc_width(s->enc);
 	const uint8_t *p = data;
 	/* complete a sample split across fragments */
 	while (s->carry_len && len) {
@@ -1274,7 +1319,7 @@ void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t
 	if (last && s->carry_len) {
 		errorf(s, conn, VM_ERR_ODD_LENGTH,
 		       "audio: %zu trailing bytes are not a whole %s sample; dropped", s->carry_len,
-		       s->enc == S16LE ? "s16le" : "f32le");
+		       encoding_names[s->enc]);
 		s->carry_len = 0;
 	}
 	if (s->asap)

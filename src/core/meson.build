@@ -67,6 +67,14 @@ else
   core_sources += files('align_none.c')
 endif
 
+# Speech from text, streamed from a worker thread (include/visemed/speech.h):
+# the daemon's `speak`, with espeak-ng.
+if espeak_dep.found()
+  core_sources += files('speech.c')
+  core_deps += declare_dependency(dependencies: espeak_dep,
+    compile_args: '-DVM_HAVE_SPEECH=1')
+endif
+
 libvisemed = both_libraries('visemed', core_sources, util_sources, default_model_c,
   spectral_json_c, output_sets_c,
   include_directories: [public_inc, util_inc],

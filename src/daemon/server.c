@@ -53,6 +53,10 @@
 #define STALL_CHECK_PARTS 8
 #define SENDQ_BATCH 64       /* frames per io_uring submission */
 #define RX_KEEP 16384        /* a connection keeps a text buffer this large */
+/* A speaking producer's audio (binary messages, never dropped): this many
+ * queued at most, of up to AUDIO_MAX bytes each; allocated at its first. */
+#define AUDIO_SLOTS 16
+#define AUDIO_MAX 2048
 
 struct conn {
 	struct lws *wsi;
@@ -73,6 +77,10 @@ struct conn {
 	 * last frame): each gets a number */
 	uint64_t queued, frame_order, ctrl_order[CTRL_SLOTS];
 	int ctrl_head, ctrl_n;
+	unsigned char *audio; /* AUDIO_SLOTS * (LWS_PRE + AUDIO_MAX); NULL until used */
+	size_t audio_len[AUDIO_SLOTS];
+	uint64_t audio_order[AUDIO_SLOTS];
+	int audio_head, audio_n;
 	int64_t waiting_since_ns; /* oldest unsent message; 0 = nothing waits */
 	bool close_after;         /* close once the queue is written */
 	int64_t stall_since_ns;   /* data has waited, untaken, since (check_stalled) */
@@ -161,7 +169,7 @@ static size_t ws_text_header(unsigned char *p, size_t len)
  * before anything else; until then frames take the slot. */
 static bool conn_write_now(struct conn *c, const char *msg, size_t len)
 {
-	if (c->frame_pending || c->ctrl_n || c->close_after || c->in_flight ||
+	if (c->frame_pending || c->ctrl_n || c->audio_n || c->close_after || c->in_flight ||
 	    len > c->frame_cap || lws_partial_buffered(c->wsi))
 		return false;
 	unsigned char *payload = c->frame + LWS_PRE;
@@ -258,6 +266,31 @@ static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind ki
 	conn_wait(c);
 }
 
+/* A binary message (speech audio) for the producer, in order with the rest;
+ * the session asked conn_audio_room first. */
+static void conn_send_audio(void *p, const void *data, size_t len)
+{
+	struct conn *c = p;
+	if (c->closing || !c->audio || c->audio_n == AUDIO_SLOTS || len > AUDIO_MAX)
+		return;
+	int at = (c->audio_head + c->audio_n) % AUDIO_SLOTS;
+	memcpy(c->audio + (size_t)at * (LWS_PRE + AUDIO_MAX) + LWS_PRE, data, len);
+	c->audio_len[at] = len;
+	c->audio_order[at] = ++c->queued;
+	c->audio_n++;
+	conn_wait(c);
+}
+
+static size_t conn_audio_room(void *p)
+{
+	struct conn *c = p;
+	if (c->closing)
+		return 0;
+	if (!c->audio && !(c->audio = malloc((size_t)AUDIO_SLOTS * (LWS_PRE + AUDIO_MAX))))
+		return 0;
+	return (size_t)(AUDIO_SLOTS - c->audio_n) * AUDIO_MAX;
+}
+
 static void conn_close(void *p)
 {
 	struct conn *c = p;
@@ -289,6 +322,8 @@ static const struct vm_session_ops session_ops = {
 	.pause = conn_pause,
 	.admit = admit_start,
 	.frame = session_frame,
+	.send_audio = conn_send_audio,
+	.audio_room = conn_audio_room,
 };
 
 /* Writes one queued message; returns -1 to close the connection. */
@@ -301,6 +336,23 @@ static int conn_writable(struct conn *c)
 	bool frame = false;
 	bool frame_first = c->frame_pending &&
 			   (!c->ctrl_n || c->frame_order < c->ctrl_order[c->ctrl_head]);
+	/* audio goes before whatever was queued after it */
+	bool audio_first = c->audio_n &&
+			   (!c->ctrl_n || c->audio_order[c->audio_head] < c->ctrl_order[c->ctrl_head]) &&
+			   (!c->frame_pending || c->audio_order[c->audio_head] < c->frame_order);
+	if (audio_first) {
+		buf = c->audio + (size_t)c->audio_head * (LWS_PRE + AUDIO_MAX);
+		len = c->audio_len[c->audio_head];
+		if (lws_write(c->wsi, buf + LWS_PRE, len, LWS_WRITE_BINARY) < (int)len)
+			return -1;
+		c->audio_head = (c->audio_head + 1) % AUDIO_SLOTS;
+		c->audio_n--;
+		if (c->session)
+			vm_session_writable(c->session, c); /* room for more speech */
+		c->waiting_since_ns = (c->ctrl_n || c->frame_pending || c->audio_n) ? now_ns() : 0;
+		lws_callback_on_writable(c->wsi);
+		return 0;
+	}
 	if (c->ctrl_n && !frame_first) {
 		buf = c->ctrl[c->ctrl_head];
 		len = c->ctrl_len[c->ctrl_head];
@@ -325,8 +377,8 @@ static int conn_writable(struct conn *c)
 		c->ctrl_head = (c->ctrl_head + 1) % CTRL_SLOTS;
 		c->ctrl_n--;
 	}
-	c->waiting_since_ns = (c->ctrl_n || c->frame_pending) ? now_ns() : 0;
-	if (c->ctrl_n || c->frame_pending || c->close_after)
+	c->waiting_since_ns = (c->ctrl_n || c->frame_pending || c->audio_n) ? now_ns() : 0;
+	if (c->ctrl_n || c->frame_pending || c->audio_n || c->close_after)
 		lws_callback_on_writable(c->wsi);
 	return 0;
 }
@@ -474,13 +526,14 @@ static int admit_start(void *conn, const struct vm_session *self,
 		       const struct vm_session_claim *claim, char *why, size_t why_len)
 {
 	(void)conn;
-	size_t by_address = 0, by_token = 0, recognising = 0;
+	size_t by_address = 0, by_token = 0, recognising = 0, speaking = 0;
 	for (size_t i = 0; i < srv.n_sessions; i++) {
 		const struct vm_session *s = srv.sessions[i];
 		struct vm_client owner;
 		if (s == self)
 			continue;
 		recognising += vm_session_recognising(s);
+		speaking += vm_session_speaking(s);
 		if (!vm_session_owner(s, &owner))
 			continue;
 		by_address += claim->who->address && owner.address == claim->who->address;
@@ -495,6 +548,11 @@ static int admit_start(void *conn, const struct vm_session *self,
 		snprintf(why, why_len, "this token already owns %zu sessions "
 				       "(limits.max_sessions_per_token)", by_token);
 		return -EUSERS;
+	}
+	if (claim->speak && speaking >= srv.cfg.max_speaking_sessions) {
+		snprintf(why, why_len, "the daemon already speaks in %zu sessions "
+				       "(limits.max_speaking_sessions)", speaking);
+		return -EBUSY;
 	}
 	if (claim->recognise && recognising >= srv.cfg.max_recognising_sessions) {
 		snprintf(why, why_len, "the daemon already recognises %zu sessions "
@@ -570,6 +628,9 @@ static void conn_destroy(struct conn *c)
 		c->next->prev = c->prev;
 	c->prev = c->next = NULL;
 	free(c->frame);
+	free(c->audio);
+	c->audio = NULL;
+	c->audio_n = 0;
 	for (int i = 0; i < CTRL_SLOTS; i++)
 		free(c->ctrl[i]);
 	free(c->rx);

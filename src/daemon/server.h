@@ -31,6 +31,7 @@ struct vm_server_config {
 	size_t max_connections_per_token;   /* 256 */
 	size_t max_sessions_per_token;      /* 128 */
 	size_t max_recognising_sessions;    /* 32 (about 0.05 of a core each) */
+	size_t max_speaking_sessions;       /* 4: `speak` utterances at once */
 	double session_start_timeout_s;     /* 5: a session nobody started in this long
 					     * gives its place to a new one */
 	struct {

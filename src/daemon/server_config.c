@@ -28,6 +28,7 @@ void vm_server_config_init(struct vm_server_config *c)
 	c->max_connections_per_token = 256;
 	c->max_sessions_per_token = 128;
 	c->max_recognising_sessions = 32;
+	c->max_speaking_sessions = 4;
 	c->session_start_timeout_s = 5;
 	snprintf(c->capture.session, sizeof c->capture.session, "mic");
 	c->capture.sample_rate = 16000;
@@ -194,6 +195,9 @@ int vm_server_config_parse(const char *text, size_t len, const char *path,
 	sc->max_recognising_sessions = (size_t)vm_jsonc_number(
 		&c, lim, "max_recognising_sessions", "limits", 0, 1e6,
 		(double)sc->max_recognising_sessions);
+	sc->max_speaking_sessions = (size_t)vm_jsonc_number(
+		&c, lim, "max_speaking_sessions", "limits", 0, 1024,
+		(double)sc->max_speaking_sessions);
 	sc->session_start_timeout_s = vm_jsonc_number(&c, lim, "session_start_timeout_s", "limits",
 						      0.1, 3600, sc->session_start_timeout_s);
 	const cJSON *lg = cJSON_GetObjectItemCaseSensitive(root, "log");

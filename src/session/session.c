@@ -26,6 +26,9 @@
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
 #include "visemed/retarget.h"
+#ifdef VM_HAVE_SPEECH
+#include "visemed/speech.h"
+#endif
 
 #define NS 1000000000LL
 #define MAX_ITEM_ERRORS 8
@@ -138,6 +141,17 @@ struct vm_session {
 	bool finished;      /* the pipeline has been told the audio ended */
 	void *paused;       /* the producer, while it is paused */
 
+	/* `speak`: the synthesis this utterance plays (NULL: none), a
+	 * phoneme it gave that the scheduler had no room for yet, and a copy
+	 * buffer for its audio */
+	struct vm_speech *speech;
+	bool speech_held;
+	struct {
+		char symbol[16];
+		double start_s, end_s;
+	} held;
+	int16_t speech_buf[CONV_SAMPLES];
+
 	int64_t now_ns; /* the time the call being handled was given, for the log */
 
 	/* log rate limit */
@@ -241,6 +255,9 @@ void vm_session_free(struct vm_session *s)
 		return;
 	for (int i = 0; i < MAX_STREAMS; i++)
 		stream_clear(&s->streams[i]);
+#ifdef VM_HAVE_SPEECH
+	vm_speech_free(s->speech);
+#endif
 	vm_pipeline_free(s->p);
 	free(s->cons);
 	free(s->pending);
@@ -407,6 +424,11 @@ static void finish_utterance(struct vm_session *s, const char *reason)
 	if (n > 0)
 		broadcast(s, buf, (size_t)n);
 	set_paused(s, NULL);
+#ifdef VM_HAVE_SPEECH
+	vm_speech_free(s->speech);
+#endif
+	s->speech = NULL;
+	s->speech_held = false;
 	s->pending_len = 0;
 	s->state = IDLE;
 	s->producer = NULL;
@@ -458,11 +480,17 @@ static bool complete(const struct vm_session *s)
 	return s->state == ENDING && (double)s->next_k / s->cfg.fps >= duration_s(s);
 }
 
+static void speak_feed(struct vm_session *s);
+static bool speak_waits(struct vm_session *s, double t);
+
 /* asap: the next frame as soon as its audio is in and every consumer took
  * the previous one. */
 static void pump(struct vm_session *s)
 {
 	while (s->state != IDLE && s->asap) {
+		speak_feed(s);
+		if (s->state == IDLE)
+			return;
 		if (complete(s)) {
 			finish_utterance(s, s->end_reason);
 			return;
@@ -472,6 +500,8 @@ static void pump(struct vm_session *s)
 				return;
 		double t = (double)s->next_k / s->cfg.fps;
 		if (s->state == RUNNING && duration_s(s) < t + s->lookahead)
+			return;
+		if (speak_waits(s, t))
 			return;
 		vm_session_analyse(s); /* what waited for the frames to catch up */
 		produce(s, s->next_k++);
@@ -500,6 +530,9 @@ int vm_session_tick_ex(struct vm_session *s, int64_t now, bool analyse_first)
 		pump(s);
 		return 0;
 	}
+	speak_feed(s);
+	if (s->state == IDLE)
+		return 0;
 	if (!s->have_t0) {
 		if (s->state == ENDING)
 			finish_utterance(s, s->end_reason);
@@ -553,6 +586,11 @@ bool vm_session_owner(const struct vm_session *s, struct vm_client *out)
 	if (out)
 		*out = s->owner;
 	return s->owner.principal != 0;
+}
+
+bool vm_session_speaking(const struct vm_session *s)
+{
+	return s->state != IDLE && s->speech;
 }
 
 bool vm_session_recognising(const struct vm_session *s)
@@ -1121,6 +1159,148 @@ static void on_emotion(struct vm_session *s, void *conn, const cJSON *o, int64_t
 		errorf(s, conn, VM_ERR_QUEUE_FULL, "emotion: too many emotion changes pending");
 }
 
+/* {"type":"speak","text":...}: an utterance of its own whose audio and
+ * phonemes come from espeak-ng (visemed/speech.h); the audio goes to the
+ * producer as binary messages, each no later than the frames of its time. */
+static void on_speak(struct vm_session *s, void *conn, const cJSON *o, int64_t now)
+{
+#ifndef VM_HAVE_SPEECH
+	(void)o;
+	(void)now;
+	errorf(s, conn, VM_ERR_UNSUPPORTED, "speak: this daemon was built without espeak-ng");
+#else
+	if (s->local) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "speak: session %s is fed by the capture device",
+		       s->id);
+		return;
+	}
+	const struct vm_client *who = client_of(s, conn);
+	if (!who) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "speak: not a client of session %s", s->id);
+		return;
+	}
+	if (s->owner.principal && s->owner.principal != who->principal) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "speak: session %s belongs to another client",
+		       s->id);
+		return;
+	}
+	if (s->state != IDLE && s->producer && s->producer != conn) {
+		errorf(s, conn, VM_ERR_NOT_PRODUCER, "speak: session %s already has a producer",
+		       s->id);
+		return;
+	}
+	bool ok = true;
+	const char *text = field_string(s, conn, o, "speak", "text", &ok);
+	const char *voice = field_string(s, conn, o, "speak", "voice", &ok);
+	const char *profile_name = field_string(s, conn, o, "speak", "profile", &ok);
+	const char *emotion = field_string(s, conn, o, "speak", "emotion", &ok);
+	const char *pacing = field_string(s, conn, o, "speak", "pacing", &ok);
+	const char *output = field_string(s, conn, o, "speak", "output", &ok);
+	if (!ok)
+		return;
+	if (!text) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: text (a string) is required");
+		return;
+	}
+	size_t text_len = strlen(text);
+	if (text_len > VM_SPEAK_MAX_TEXT) {
+		errorf(s, conn, VM_ERR_TOO_BIG, "speak: text is %zu bytes; at most %d (split it into "
+						"several speak messages)", text_len, VM_SPEAK_MAX_TEXT);
+		return;
+	}
+	double rate_wpm = -1, pitch = -1, lookahead_ms = -1;
+	const char *rate_key = cJSON_GetObjectItemCaseSensitive(o, "rate") ? "rate" : "speed";
+	const cJSON *jr = cJSON_GetObjectItemCaseSensitive(o, rate_key);
+	if (jr && (!cJSON_IsNumber(jr) || !(jr->valuedouble >= 80 && jr->valuedouble <= 450))) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: %s must be words per minute from 80 to 450",
+		       rate_key);
+		return;
+	}
+	if (jr)
+		rate_wpm = jr->valuedouble;
+	const cJSON *jp = cJSON_GetObjectItemCaseSensitive(o, "pitch");
+	if (jp && (!cJSON_IsNumber(jp) || !(jp->valuedouble >= 0 && jp->valuedouble <= 99))) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: pitch must be a number from 0 to 99");
+		return;
+	}
+	if (jp)
+		pitch = jp->valuedouble;
+	const cJSON *jl = cJSON_GetObjectItemCaseSensitive(o, "lookahead_ms");
+	if (jl && (!cJSON_IsNumber(jl) || !(jl->valuedouble >= 0 && jl->valuedouble <= 2000))) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: lookahead_ms must be a number from 0 to 2000");
+		return;
+	}
+	if (jl)
+		lookahead_ms = jl->valuedouble;
+	const struct vm_model *m = s->cfg.model;
+	int profile = m->default_profile, emo = m->default_emotion;
+	if (profile_name && vm_model_profile(m, profile_name, &profile) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: no voice profile '%.40s' (auto, male, "
+						  "female, ...)", profile_name);
+		return;
+	}
+	if (emotion && (emo = vm_model_emotion(m, emotion)) < 0) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: no emotion '%.40s'", emotion);
+		return;
+	}
+	if (pacing && strcmp(pacing, "realtime") && strcmp(pacing, "asap")) {
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: pacing must be \"realtime\" or \"asap\"");
+		return;
+	}
+	char why[300];
+	int rate_hz = vm_speech_rate_hz(why, sizeof why);
+	if (rate_hz < 0) {
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "speak: %s", why);
+		return;
+	}
+	struct vm_session_claim claim = {
+		.who = who, .owns = !s->owner.principal, .speak = true};
+	if (s->cfg.ops->admit && (claim.owns || !vm_session_speaking(s)) &&
+	    s->cfg.ops->admit(conn, s, &claim, why, sizeof why) < 0) {
+		errorf(s, conn, VM_ERR_LIMIT, "speak: %s", why);
+		return;
+	}
+	struct vm_speech_opts so = {.voice = voice, .rate_wpm = (int)rate_wpm, .pitch = (int)pitch};
+	struct vm_speech *sp;
+	int e = vm_speech_new(text, &so, &sp, why, sizeof why);
+	if (e < 0) {
+		errorf(s, conn, e == -ENOMEM ? VM_ERR_LIMIT : VM_ERR_BAD_FIELD, "speak: %s", why);
+		return;
+	}
+	struct vm_retarget *set;
+	if (load_set(output ? output : VM_RETARGET_DEFAULT, s->cfg.model, &set, why,
+		     sizeof why) < 0) {
+		vm_speech_free(sp);
+		errorf(s, conn, VM_ERR_BAD_FIELD, "speak: output: %s", why);
+		return;
+	}
+	if (s->state != IDLE)
+		finish_utterance(s, "restart");
+	struct utterance u = {
+		.rate = rate_hz,
+		.enc = S16LE,
+		.lookahead_s = lookahead_ms >= 0 ? lookahead_ms / 1e3 : s->cfg.lookahead_s,
+		.emotion = emo,
+		.profile = profile,
+		.asap = pacing && !strcmp(pacing, "asap"),
+		.set = set,
+	};
+	if (begin_utterance(s, conn, &u, now, why, sizeof why) < 0) {
+		vm_speech_free(sp);
+		errorf(s, conn, VM_ERR_UNSUPPORTED, "speak: %s", why);
+		return;
+	}
+	s->speech = sp;
+	s->speech_held = false;
+	s->owner = *who;
+	for (size_t i = 0; i < s->n_cons; i++)
+		s->cons[i].frames = true;
+	for (size_t i = 0; i < s->n_cons; i++)
+		send_ready(s, s->cons[i].conn);
+	speak_feed(s);
+#endif
+}
+
 /* True when a JSON text holds a NUL (raw, or \u0000 in a string): cJSON's
  * strings end there, so "start\u0000x" would read as "start". */
 static bool has_nul(const char *msg, size_t len)
@@ -1164,6 +1344,8 @@ void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t l
 		errorf(s, conn, VM_ERR_UNKNOWN_TYPE, "a message needs a \"type\"");
 	else if (!strcmp(type, "start"))
 		on_start(s, conn, o, now);
+	else if (!strcmp(type, "speak"))
+		on_speak(s, conn, o, now);
 	else if (!strcmp(type, "phonemes"))
 		on_phonemes(s, conn, o, now);
 	else if (!strcmp(type, "emotion"))
@@ -1273,6 +1455,87 @@ static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_sample
 	analyse_samples(s, s->pending, s->pending_len / width);
 	s->pending_len = 0;
 	analyse_samples(s, p, n_samples);
+}
+
+/* Moves what the synthesis has ready into the utterance: its final phonemes
+ * to the scheduler (as far as its queue takes them), its audio to the
+ * producer and the pending buffer (as far as both have room), and ends the
+ * audio when synthesis has ended and everything is taken.  The clock of a
+ * realtime utterance starts with its first audio. */
+static void speak_feed(struct vm_session *s)
+{
+#ifdef VM_HAVE_SPEECH
+	if (!s->speech || s->state != RUNNING)
+		return;
+	s->last_input_ns = s->now_ns; /* synthesis is the input: never idle */
+	for (;;) {
+		if (!s->speech_held) {
+			struct vm_speech_phoneme ph;
+			if (vm_speech_phoneme(s->speech, &ph) != 1)
+				break;
+			/* times to the microsecond, as `visemed say` writes them
+			 * (phonemes.jsonl): the frames equal render of its files */
+			memcpy(s->held.symbol, ph.symbol, sizeof s->held.symbol);
+			s->held.start_s = round(ph.start_s * 1e6) / 1e6;
+			s->held.end_s = round(ph.end_s * 1e6) / 1e6;
+			s->speech_held = true;
+		}
+		enum vm_phone_class nearest = VM_PC_SILENCE;
+		vm_phone p = vm_phone_decode(VM_ALPHA_ESPEAK, s->held.symbol, &nearest);
+		int e = vm_pipeline_phoneme(s->p, p, nearest, s->held.start_s, s->held.end_s, NULL);
+		if (e == -ENOSPC || e == -ERANGE)
+			break; /* held until the frames have made room */
+		s->speech_held = false;
+	}
+	for (;;) {
+		size_t room = (PENDING_BYTES - s->pending_len) / 2;
+		if (s->cfg.ops->audio_room && s->producer) {
+			size_t r = s->cfg.ops->audio_room(s->producer) / 2;
+			room = r < room ? r : room;
+		}
+		if (room > CONV_SAMPLES)
+			room = CONV_SAMPLES;
+		size_t k = room ? vm_speech_audio(s->speech, s->speech_buf, room) : 0;
+		if (!k)
+			break;
+		if (s->cfg.ops->send_audio && s->producer)
+			s->cfg.ops->send_audio(s->producer, s->speech_buf, k * 2);
+		if (!s->have_t0) {
+			s->have_t0 = true;
+			s->t0_ns = s->now_ns;
+		}
+		push_samples(s, (const uint8_t *)s->speech_buf, k);
+	}
+	int err;
+	char why[200];
+	if (vm_speech_done(s->speech, &err, why, sizeof why)) {
+		if (err < 0) {
+			if (s->producer)
+				errorf(s, s->producer, err == -ENOENT ? VM_ERR_BAD_FIELD : VM_ERR_UNSUPPORTED,
+				       "speak: %s", why);
+			end_audio(s, "error");
+		} else if (!s->speech_held && vm_speech_audio_ready(s->speech) == 0) {
+			end_audio(s, "end");
+		}
+	}
+#else
+	(void)s;
+#endif
+}
+
+/* True while the frame at t must wait for phonemes not yet final. */
+static bool speak_waits(struct vm_session *s, double t)
+{
+#ifdef VM_HAVE_SPEECH
+	double horizon = t + s->lookahead;
+	return s->speech && s->state == RUNNING &&
+	       ((s->speech_held && s->held.start_s <= horizon) ||
+		vm_speech_phonemes_known_s(s->speech) <= horizon);
+#else
+	(void)s;
+	(void)t;
+	return false;
+#endif
 }
 
 void vm_session_audio(struct vm_session *s, void *conn, const void *data, size_t len, bool first,

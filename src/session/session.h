@@ -41,7 +41,12 @@ struct vm_session_claim {
 	const struct vm_client *who;
 	bool owns;      /* the session gets a new owner: who */
 	bool recognise; /* the utterance runs a recogniser */
+	bool speak;     /* the utterance synthesises speech (`speak`) */
 };
+
+/* The longest text a `speak` takes, in bytes: some four minutes of speech,
+ * whose audio (22050 Hz, 16-bit: about 10 MB) the session holds. */
+#define VM_SPEAK_MAX_TEXT 4000
 
 struct vm_session;
 
@@ -69,6 +74,13 @@ struct vm_session_ops {
 	 * not.  Must not allocate. */
 	void (*frame)(const struct vm_session *s, const struct vm_model *m, uint64_t k,
 		      const float *weights);
+	/* Optional, for `speak`: queues a binary message (the synthesised
+	 * audio, s16le) for conn, in order with its other messages, never
+	 * dropped; and how many bytes conn can queue now (the session sends no
+	 * more: a slow producer slows its own speech down).  Without them the
+	 * audio is not sent. */
+	void (*send_audio)(void *conn, const void *data, size_t len);
+	size_t (*audio_room)(void *conn);
 };
 
 struct vm_session_config {
@@ -118,6 +130,8 @@ bool vm_session_owner(const struct vm_session *s, struct vm_client *out);
 /* True from a start (or the capture device) on while it has an owner or an
  * utterance: a session nobody started holds no place of max_sessions. */
 bool vm_session_claimed(const struct vm_session *s);
+/* True while an utterance synthesises speech (`speak`). */
+bool vm_session_speaking(const struct vm_session *s);
 /* True while an utterance runs a recogniser. */
 bool vm_session_recognising(const struct vm_session *s);
 /* When the session was made (monotonic ns, as given to its first attach). */

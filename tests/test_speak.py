@@ -146,8 +146,8 @@ def test_speak_equals_say():
 
     # Each speak is the first synthesis of its own daemon, as say's is of
     # its process: espeak-ng carries some state from one text to the next
-    # (a later text's audio may differ from say's by a few samples, see
-    # test_later_texts_in_one_daemon).
+    # (a second text in one daemon was seen to differ from say's audio from
+    # sample 328 on, 8 samples shorter: not asserted here).
     async def main(dm, name, text, extra, opts, pacing):
         if True:
             d = say(name, text, *opts)

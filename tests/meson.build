@@ -54,6 +54,10 @@ test('pipeline',
 test('cli-render', python, args: [files('test_cli_render.py')],
   env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
 
+# Audio files of every format libsndfile reads, made with sox, lame, opusenc.
+test('audio-files', python, args: [files('test_audio_files.py')],
+  env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+
 test('session',
   executable('test-session', 'test_session.c',
     dependencies: [session_dep, cmocka_dep, threads_dep], link_with: alloc_count),
@@ -69,6 +73,9 @@ if lws_dep.found()
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Output sets: every set on speech, and per consumer through a socket.
   test('outputs', python, args: [files('test_outputs.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # G.711 audio and speech from text (speak) through a socket.
+  test('speak', python, args: [files('test_speak.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # The attacks of the adversarial run, one regression test each.
   test('attacks', python, args: [files('test_attacks.py')],

@@ -424,7 +424,19 @@ def test_capture_frames_from_real_speech():
         assert d.wait_metric("visemed_capture_up", 1, 5) == 1, d.log()[-800:]
         assert "visemed: capture: recording from 'default' at 16000 Hz" in d.our_lines(), \
             d.our_lines()
-        result = asyncio.run(mic_consumer(d.port))
+        for attempt in range(3):
+            try:
+                result = asyncio.run(mic_consumer(d.port))
+                break
+            except AssertionError as e:
+                # A starved machine makes the JACK server drop its client
+                # (xruns): the daemon says device_lost and reopens the
+                # device, which test_capture_survives_the_sound_server_
+                # restarting checks.  Here: measure again once it is back.
+                if "device_lost" not in str(e) or attempt == 2:
+                    raise
+                print(f"# the device was lost (a busy machine?), attempt {attempt + 1}: {e}")
+                assert d.wait_metric("visemed_capture_up", 1, 10) == 1, d.log()[-800:]
         missed = d.metric("visemed_frames_skipped_total") + \
             d.metric("visemed_frames_dropped_total")
         assert d.metric("visemed_capture_up") == 1

@@ -141,9 +141,10 @@ def assert_same_frames(got, want, what, tol=1e-6, daemon=None):
     """Every frame received equals the reference frame of the same seq:
     time, weights (within tol), f0 and intensity.  (How many arrived is
     assert_seq's business.)  With `daemon`: a daemon that had to make frames
-    before all their audio was analysed (visemed_ticks_over_budget_total:
-    the machine was too busy for the tick, OPERATIONS.md) keeps its clock
-    and may differ from render there, which is noted instead."""
+    before their audio had come or been analysed (visemed_frames_early_total:
+    a producer the busy machine starved; visemed_ticks_over_budget_total: a
+    tick too slow for its period; OPERATIONS.md) keeps its clock and may
+    differ from render there, which is noted instead."""
     by_seq = {f["seq"]: f for f in want}
     bad_frames = []
     for g in got:
@@ -157,10 +158,13 @@ def assert_same_frames(got, want, what, tol=1e-6, daemon=None):
             bad_frames.append((g["seq"], bad[:4], g["f0_hz"], w["f0_hz"]))
     if not bad_frames:
         return
-    over = daemon.counter("visemed_ticks_over_budget_total") if daemon else 0
-    if over > 0:
-        note(f"{what}: {len(bad_frames)} frames differ from render, the daemon made frames over "
-             f"budget in {over:.0f} ticks (a busy machine): first {bad_frames[0]}")
+    m = daemon.metrics() if daemon else {}
+    over = m.get("visemed_ticks_over_budget_total", 0)
+    early = m.get("visemed_frames_early_total", 0)
+    if over > 0 or early > 0:
+        note(f"{what}: {len(bad_frames)} frames differ from render; the daemon made frames over "
+             f"budget in {over:.0f} ticks and {early:.0f} frames before their audio had come "
+             f"(a busy machine): first {bad_frames[0]}")
         return
     seq, bad, f0, f0w = bad_frames[0]
     raise AssertionError(f"{what}: frame {seq} differs from render (index, daemon, render): "

@@ -108,6 +108,9 @@ install_headers(
   '../../include/visemed/timing.h',
   '../../include/visemed/weights.h',
   subdir: 'visemed')
+if espeak_dep.found() # speech.c is built with espeak-ng only
+  install_headers('../../include/visemed/speech.h', subdir: 'visemed')
+endif
 
 pkg = import('pkgconfig')
 pkg.generate(libvisemed,

@@ -66,6 +66,11 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	metric(&o, "visemed_frames_dropped_total", "counter",
 	       "Frames replaced by a newer one before a slow consumer took them.",
 	       m->frames_dropped);
+	metric(&o, "visemed_frames_early_total", "counter",
+	       "Frames made before the audio up to their horizon (t + lookahead) had been "
+	       "analysed: a producer behind real time, or a tick over budget; they may differ "
+	       "from visemed render's.",
+	       m->frames_early);
 	metric(&o, "visemed_frames_batched_total", "counter",
 	       "Frames written from the tick in batches (io_uring), many per system call.",
 	       m->frames_batched);

@@ -13,6 +13,7 @@ struct vm_metrics {
 	uint64_t connections_total;
 	uint64_t frames_sent;
 	uint64_t frames_skipped; /* frames of missed ticks, never sent */
+	uint64_t frames_early;   /* made before the audio to their horizon had come */
 	uint64_t frames_dropped; /* overwritten before a slow consumer took them */
 	uint64_t frames_batched; /* written through the io_uring batch (sendq.h) */
 	uint64_t batch_syscalls; /* the system calls those took */

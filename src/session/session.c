@@ -469,6 +469,11 @@ static void produce(struct vm_session *s, uint64_t k)
 	int len = vm_pipeline_frame_json(s->p, k, &msg, &f);
 	if (len < 0)
 		return;
+	/* made before the audio up to its horizon came (a late producer, or
+	 * a daemon over budget): it may differ from render's */
+	if (s->state == RUNNING &&
+	    (double)s->analysed < ((double)k / s->cfg.fps + s->lookahead) * s->rate)
+		vm_metrics.frames_early++;
 	if (s->cfg.ops->frame)
 		s->cfg.ops->frame(s, vm_pipeline_model(s->p), k, f->weights);
 	streams_frame(s, k, msg, len, f);

@@ -36,7 +36,7 @@ foreach name, src : web_files
 endforeach
 if lws_dep.found()
   linux = host_machine.system() == 'linux' and not get_option('portable')
-  daemon_sources = files('server.c', 'server_config.c', 'auth.c', 'tls.c', 'watch.c', 'loop.c',
+  daemon_sources = files('server.c', 'mux.c', 'server_config.c', 'auth.c', 'tls.c', 'watch.c', 'loop.c',
     'loop_poll.c', 'notify.c', 'sink.c', 'sink_vtubestudio.c', 'web.c') + web_c
   daemon_args = ['-DVM_HAVE_DAEMON=1']
   daemon_deps = [session_dep, lws_dep, dependency('openssl'), cjson_dep]

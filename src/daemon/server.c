@@ -31,6 +31,7 @@
 #include "clock.h"
 #include "loop.h"
 #include "metrics.h"
+#include "mux.h"
 #include "notify.h"
 #include "sendq.h"
 #include "server.h"
@@ -62,7 +63,9 @@
 #define AUDIO_MAX 2048
 
 struct conn {
+	uint32_t kind; /* 0: the session layer tells it from a mux's vconn (mux.h) */
 	struct lws *wsi;
+	struct vm_mux *mux; /* a /v1/mux connection's sessions; NULL: one session */
 	struct vm_session *session;
 	struct vm_client who; /* principal and address (ownership, limits) */
 	struct conn *prev, *next;
@@ -122,6 +125,7 @@ struct server {
 	int64_t stop_deadline_ns;
 	bool draining;             /* SIGQUIT or POST /drain; stopping follows */
 	size_t http_open;          /* HTTP connections (a drain answers them all) */
+	size_t n_mux;              /* /v1/mux connections (make_frames flushes them) */
 	int64_t drain_deadline_ns; /* then running utterances are cut */
 	int exit_code;
 	struct vm_notify *notify;
@@ -247,6 +251,10 @@ static void frame_sent(void *tag, int result, void *arg)
 
 static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
 {
+	if (vm_mux_is_vconn(p)) {
+		vm_mux_send(p, msg, len, kind);
+		return;
+	}
 	struct conn *c = p;
 	if (c->closing)
 		return;
@@ -278,6 +286,8 @@ static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind ki
  * the session asked conn_audio_room first. */
 static void conn_send_audio(void *p, const void *data, size_t len)
 {
+	if (vm_mux_is_vconn(p))
+		return; /* speech audio is not sent back over /v1/mux */
 	struct conn *c = p;
 	if (c->closing || !c->audio || c->audio_n == AUDIO_SLOTS || len > AUDIO_MAX)
 		return;
@@ -291,6 +301,8 @@ static void conn_send_audio(void *p, const void *data, size_t len)
 
 static size_t conn_audio_room(void *p)
 {
+	if (vm_mux_is_vconn(p))
+		return (size_t)AUDIO_SLOTS * AUDIO_MAX;
 	struct conn *c = p;
 	if (c->closing)
 		return 0;
@@ -301,6 +313,10 @@ static size_t conn_audio_room(void *p)
 
 static void conn_close(void *p)
 {
+	if (vm_mux_is_vconn(p)) {
+		vm_mux_close(p);
+		return;
+	}
 	struct conn *c = p;
 	c->close_after = true;
 	lws_callback_on_writable(c->wsi);
@@ -308,11 +324,17 @@ static void conn_close(void *p)
 
 static bool conn_frame_pending(void *p)
 {
+	if (vm_mux_is_vconn(p))
+		return vm_mux_frame_pending(p);
 	return ((struct conn *)p)->frame_pending;
 }
 
 static void conn_pause(void *p, bool paused)
 {
+	if (vm_mux_is_vconn(p)) {
+		vm_mux_pause(p, paused);
+		return;
+	}
 	struct conn *c = p;
 	if (!c->closing)
 		lws_rx_flow_control(c->wsi, paused ? 0 : 1);
@@ -339,6 +361,11 @@ static int conn_writable(struct conn *c)
 {
 	if (c->closing)
 		return -1;
+	if (c->mux && !c->ctrl_n) {
+		int r = vm_mux_writable(c->mux); /* 1: it had nothing to write */
+		if (r <= 0)
+			return r;
+	}
 	unsigned char *buf;
 	size_t len;
 	bool frame = false;
@@ -391,7 +418,8 @@ static int conn_writable(struct conn *c)
 		c->ctrl_n--;
 	}
 	c->waiting_since_ns = (c->ctrl_n || c->frame_pending || c->audio_n) ? now_ns() : 0;
-	if (c->ctrl_n || c->frame_pending || c->audio_n || c->close_after)
+	if (c->ctrl_n || c->frame_pending || c->audio_n || c->close_after ||
+	    (c->mux && vm_mux_waiting_since(c->mux)))
 		lws_callback_on_writable(c->wsi);
 	return 0;
 }
@@ -478,6 +506,8 @@ static bool evict_unstarted(int64_t now)
 	snprintf(msg, sizeof msg, "session %s was not started within %g s and its place was "
 				  "needed", vm_session_id(oldest), srv.cfg.session_start_timeout_s);
 	for (struct conn *c = srv.conns; c; c = c->next) {
+		if (c->mux)
+			vm_mux_drop_session(c->mux, oldest, VM_ERR_TOO_MANY_SESSIONS, msg, now);
 		if (c->session != oldest)
 			continue;
 		vm_session_detach(oldest, c, now);
@@ -626,6 +656,12 @@ static int conn_init(struct conn *c, struct lws *wsi)
 
 static void conn_destroy(struct conn *c)
 {
+	if (c->mux) {
+		vm_mux_free(c->mux, now_ns());
+		c->mux = NULL;
+		srv.n_mux--;
+		vm_metrics.mux_connections = srv.n_mux;
+	}
 	if (c->session) {
 		int64_t now = now_ns();
 		vm_session_detach(c->session, c, now);
@@ -775,6 +811,8 @@ static int check_exposure(const char *address, const struct vm_auth *auth, const
 	return 0;
 }
 
+static void mux_established(struct conn *c, struct lws *wsi);
+
 static void on_established(struct conn *c, struct lws *wsi)
 {
 	char path[256] = "", id[72];
@@ -792,9 +830,14 @@ static void on_established(struct conn *c, struct lws *wsi)
 		send_fatal(c, VM_ERR_SHUTDOWN, "the daemon is stopping");
 		return;
 	}
+	if (!strcmp(path, "/v1/mux")) {
+		mux_established(c, wsi);
+		return;
+	}
 	if (!vm_protocol_session_id(path, id, sizeof id)) {
 		send_fatal(c, VM_ERR_BAD_PATH,
-			   "connect to /v1/sessions/{id}, id of 1-64 characters A-Za-z0-9_.-");
+			   "connect to /v1/sessions/{id} (id of 1-64 characters A-Za-z0-9_.-) or "
+			   "/v1/mux");
 		return;
 	}
 	if (srv.draining && !find_session(id)) { /* its running sessions may still be watched */
@@ -821,11 +864,154 @@ static void on_established(struct conn *c, struct lws *wsi)
 	}
 }
 
+/* Reassembles a text message's fragments up to max_message_bytes: true
+ * when the message is complete in c->rx.  One too large is reported (to
+ * its session, or to the mux) and discarded. */
+static bool text_complete(struct conn *c, const void *in, size_t len, bool first, bool last)
+{
+	if (first) {
+		c->rx_len = 0;
+		c->rx_too_big = false;
+	}
+	if (!c->rx_too_big) {
+		if (c->rx_len + len > srv.cfg.max_message_bytes) {
+			c->rx_too_big = true;
+			char msg[128];
+			snprintf(msg, sizeof msg, "a message larger than %zu bytes; discarded",
+				 srv.cfg.max_message_bytes);
+			if (c->mux)
+				vm_mux_error(c->mux, VM_ERR_TOO_BIG, msg);
+			else
+				vm_session_error(c->session, c, VM_ERR_TOO_BIG, msg);
+		} else {
+			if (c->rx_len + len > c->rx_cap) {
+				size_t cap = c->rx_cap ? c->rx_cap : 4096;
+				while (cap < c->rx_len + len)
+					cap *= 2;
+				char *p = realloc(c->rx, cap);
+				if (!p) {
+					c->rx_too_big = true;
+					return false;
+				}
+				c->rx = p;
+				vm_metrics.rx_buffer_bytes += cap - c->rx_cap;
+				c->rx_cap = cap;
+			}
+			memcpy(c->rx + c->rx_len, in, len);
+			c->rx_len += len;
+		}
+	}
+	return last && !c->rx_too_big;
+}
+
+/* A large message's buffer goes back once it has been handled. */
+static void rx_release(struct conn *c, bool last)
+{
+	if (last && c->rx_cap > RX_KEEP) {
+		vm_metrics.rx_buffer_bytes -= c->rx_cap;
+		free(c->rx);
+		c->rx = NULL;
+		c->rx_cap = c->rx_len = 0;
+	}
+}
+
+static void mux_receive(struct conn *c, const void *in, size_t len, bool first, bool last)
+{
+	int64_t now = now_ns();
+	if (lws_frame_is_binary(c->wsi)) {
+		vm_mux_audio(c->mux, in, len, first, last, now);
+		return;
+	}
+	if (text_complete(c, in, len, first, last))
+		vm_mux_text(c->mux, c->rx, c->rx_len, now);
+	rx_release(c, last);
+}
+
+/* ---- /v1/mux (mux.h) ---- */
+
+static struct vm_session *mux_open_session(const char *id, int64_t now, enum vm_error_code *e,
+					   char *why, size_t why_len)
+{
+	if (srv.stopping || (srv.draining && !find_session(id))) {
+		*e = srv.stopping ? VM_ERR_SHUTDOWN : VM_ERR_DRAINING;
+		snprintf(why, why_len, srv.stopping ? "the daemon is stopping"
+						    : "the daemon is draining and takes no new "
+						      "session: join it on another daemon");
+		return NULL;
+	}
+	struct vm_session *s = open_session(id, now);
+	if (!s) {
+		*e = VM_ERR_TOO_MANY_SESSIONS;
+		snprintf(why, why_len, "the daemon already serves %zu sessions", srv.n_sessions);
+	}
+	return s;
+}
+
+static void mux_left(struct vm_session *s, int64_t now)
+{
+	if (vm_session_expired(s, now)) /* nobody started it */
+		free_session(s);
+}
+
+static void mux_send_control(void *conn, const char *msg, size_t len)
+{
+	conn_send(conn, msg, len, VM_SEND_CONTROL);
+}
+
+static const struct vm_auth *mux_auth(void)
+{
+	return srv.cfg.auth;
+}
+
+static const struct vm_mux_env mux_env = {
+	.open_session = mux_open_session,
+	.left = mux_left,
+	.send_control = mux_send_control,
+	.auth = mux_auth,
+};
+
+/* A /v1/mux connection: its token's grant is kept for each session it
+ * joins; ?frames=binary asks for binary frames. */
+static void mux_established(struct conn *c, struct lws *wsi)
+{
+	struct vm_grant g;
+	char arg[32];
+	if (request_grant(wsi, false, &g)) {
+		send_fatal(c, VM_ERR_FORBIDDEN, "this connection's token is no longer valid");
+		return;
+	}
+	if (!(g.roles & (VM_ROLE_WATCH | VM_ROLE_PRODUCE))) {
+		send_fatal(c, VM_ERR_FORBIDDEN, "this token may neither watch nor produce (its roles)");
+		return;
+	}
+	c->roles = g.roles;
+	if (g.authenticated)
+		c->who.principal = g.principal;
+	if (check_connection_limits(c) < 0)
+		return;
+	const char *frames = lws_get_urlarg_by_name(wsi, "frames=", arg, sizeof arg);
+	if (frames && strcmp(frames, "binary") && strcmp(frames, "json")) {
+		send_fatal(c, VM_ERR_BAD_PATH, "frames= takes json or binary");
+		return;
+	}
+	bool binary = frames && !strcmp(frames, "binary");
+	if (vm_mux_new(wsi, c, &c->who, &g, binary, &mux_env, &c->mux) < 0) {
+		send_fatal(c, VM_ERR_LIMIT, "out of memory");
+		return;
+	}
+	srv.n_mux++;
+	vm_metrics.mux_connections = srv.n_mux;
+}
+
 /* Text messages may arrive in fragments: reassemble up to the limit. */
 static void on_receive(struct conn *c, const void *in, size_t len)
 {
 	struct lws *wsi = c->wsi;
 	bool first = lws_is_first_fragment(wsi), last = lws_is_final_fragment(wsi);
+	if (c->mux) {
+		mux_receive(c, in, len, first, last);
+		return;
+	}
 	if (!c->session)
 		return;
 	if (!(c->roles & VM_ROLE_PRODUCE)) {
@@ -840,43 +1026,9 @@ static void on_receive(struct conn *c, const void *in, size_t len)
 		vm_session_audio(c->session, c, in, len, first, last, now);
 		return;
 	}
-	if (first) {
-		c->rx_len = 0;
-		c->rx_too_big = false;
-	}
-	if (!c->rx_too_big) {
-		if (c->rx_len + len > srv.cfg.max_message_bytes) {
-			c->rx_too_big = true;
-			char msg[128];
-			snprintf(msg, sizeof msg, "a message larger than %zu bytes; discarded",
-				 srv.cfg.max_message_bytes);
-			vm_session_error(c->session, c, VM_ERR_TOO_BIG, msg);
-		} else {
-			if (c->rx_len + len > c->rx_cap) {
-				size_t cap = c->rx_cap ? c->rx_cap : 4096;
-				while (cap < c->rx_len + len)
-					cap *= 2;
-				char *p = realloc(c->rx, cap);
-				if (!p) {
-					c->rx_too_big = true;
-					return;
-				}
-				c->rx = p;
-				vm_metrics.rx_buffer_bytes += cap - c->rx_cap;
-				c->rx_cap = cap;
-			}
-			memcpy(c->rx + c->rx_len, in, len);
-			c->rx_len += len;
-		}
-	}
-	if (last && !c->rx_too_big)
+	if (text_complete(c, in, len, first, last))
 		vm_session_text(c->session, c, c->rx, c->rx_len, now);
-	if (last && c->rx_cap > RX_KEEP) { /* a large message's buffer goes back */
-		vm_metrics.rx_buffer_bytes -= c->rx_cap;
-		free(c->rx);
-		c->rx = NULL;
-		c->rx_cap = c->rx_len = 0;
-	}
+	rx_release(c, last);
 }
 
 /* ---- HTTP ---- */
@@ -1072,12 +1224,15 @@ static void reload(void);
  * takes some 3 s to make, and its consumer was closed at 2 s). */
 static bool conn_stalled(struct conn *c, int64_t now, int64_t lag)
 {
-	bool waits = c->waiting_since_ns || lws_partial_buffered(c->wsi);
+	int64_t waiting = c->waiting_since_ns;
+	if (c->mux && vm_mux_waiting_since(c->mux) > waiting)
+		waiting = vm_mux_waiting_since(c->mux);
+	bool waits = waiting || lws_partial_buffered(c->wsi);
 	struct vm_sockstat st = {0};
 	if (vm_sockstat(lws_get_socket_fd(c->wsi), &st) == 0 && st.unsent)
 		waits = true;
 	bool took = (st.unsent && st.acked != c->acked) ||
-		    c->waiting_since_ns > c->stall_since_ns; /* written since */
+		    waiting > c->stall_since_ns; /* written since */
 	if (!waits || !c->stall_since_ns || took)
 		c->stall_since_ns = waits ? now : 0; /* nothing waits, or it took some */
 	if (st.unsent)
@@ -1163,6 +1318,9 @@ static void make_frames(int64_t tick_ns, int64_t t0)
 		    now_ns() > budget_end)
 			in_budget = false;
 	}
+	for (struct conn *c = srv.n_mux ? srv.conns : NULL; c; c = c->next)
+		if (c->mux && !c->closing)
+			vm_mux_flush(c->mux); /* each connection's frames in one message */
 	if (srv.batching) {
 		vm_sendq_flush(srv.sendq);
 		srv.batching = false;

@@ -66,6 +66,11 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	metric(&o, "visemed_frames_dropped_total", "counter",
 	       "Frames replaced by a newer one before a slow consumer took them.",
 	       m->frames_dropped);
+	metric(&o, "visemed_mux_batches_total", "counter",
+	       "WebSocket messages that carried the frames of /v1/mux connections",
+	       m->mux_batches);
+	metric(&o, "visemed_mux_connections", "gauge", "Open /v1/mux connections",
+	       (uint64_t)m->mux_connections);
 	metric(&o, "visemed_frames_batched_total", "counter",
 	       "Frames written from the tick in batches (io_uring), many per system call.",
 	       m->frames_batched);

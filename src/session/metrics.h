@@ -14,6 +14,8 @@ struct vm_metrics {
 	uint64_t frames_sent;
 	uint64_t frames_skipped; /* frames of missed ticks, never sent */
 	uint64_t frames_dropped; /* overwritten before a slow consumer took them */
+	uint64_t mux_batches;    /* WebSocket messages of frames on /v1/mux connections */
+	size_t mux_connections;
 	uint64_t frames_batched; /* written through the io_uring batch (sendq.h) */
 	uint64_t batch_syscalls; /* the system calls those took */
 	uint64_t frames_partial; /* batched frames a socket took only part of */

@@ -1,0 +1,765 @@
+/* visemed — many sessions over one WebSocket (mux.h, docs/PROTOCOL.md).
+ *
+ * Order: a session's messages leave in the order it made them (each gets a
+ * number from the connection's counter, as the server's conn does), so its
+ * `ended` follows its last frame; between sessions there is no order.  A
+ * frame waits in its vconn's slot until the connection's next batch: a
+ * consumer slower than the clock gets the latest frame of each session.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cjson/cJSON.h>
+#include <libwebsockets.h>
+
+#include "metrics.h"
+#include "mux.h"
+#include "protocol.h"
+#include "visemed/encode.h"
+#include "visemed/retarget.h"
+
+#define VCONN_KIND 0x78756d76u /* "vmux": the first member of a vconn */
+#define VC_CTRL 8              /* control messages a session may queue */
+#define VC_CTRL_MAX 1152       /* the server's CTRL_MAX plus the session field */
+#define SID_SLOT_BITS 20       /* a sid: its slot, and a generation above */
+#define MUX_MAX_SESSIONS (1u << SID_SLOT_BITS)
+/* Binary frames: weights as unsigned 16-bit fractions of [-1, 1]. */
+#define W_OFFSET (-1.0)
+#define W_SCALE (2.0 / 65535.0)
+#define BIN_HEADER 4
+#define BIN_RECORD(n) (16 + 2 + 2 * (size_t)(n))
+
+struct vm_mux_vconn {
+	uint32_t kind; /* VCONN_KIND */
+	struct vm_mux *mux;
+	struct vm_session *s; /* NULL once the session is gone */
+	bool attached;        /* a consumer of s */
+	bool closing;         /* leaves once its queue is written */
+	bool paused;
+	bool in_batch;
+	uint32_t sid;
+	char id[72];
+	size_t id_len;
+	/* the frame slot: the frame as it goes into a batch */
+	unsigned char *frame;
+	size_t frame_cap, frame_len;
+	bool frame_pending;
+	uint64_t frame_order;
+	/* control messages, each LWS_PRE + VC_CTRL_MAX */
+	unsigned char *ctrl;
+	size_t ctrl_len[VC_CTRL];
+	uint64_t ctrl_order[VC_CTRL];
+	int ctrl_head, ctrl_n;
+};
+
+struct vm_mux {
+	struct lws *wsi;
+	void *conn;
+	struct vm_client who;
+	struct vm_grant grant;
+	bool binary;
+	const struct vm_mux_env *env;
+	struct vm_mux_vconn **slots;
+	size_t n_slots, n_vconns;
+	uint32_t generation;
+	uint64_t queued;
+	size_t frames_waiting, ctrl_waiting; /* vconns with a frame, with a control message */
+	size_t ctrl_cursor;                  /* where the next look for control begins */
+	int paused;                          /* vconns that asked to pause reading */
+	int64_t waiting_since_ns;
+	unsigned char *batch; /* LWS_PRE + batch_cap */
+	size_t batch_cap;
+	/* the binary message being received */
+	unsigned char hdr[4];
+	size_t hdr_len;
+	struct vm_mux_vconn *rx_vc; /* its session; NULL: discarded */
+	bool rx_discard, rx_started;
+};
+
+static int64_t now_mono_ns(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
+static void note_waiting(struct vm_mux *m)
+{
+	if (!m->waiting_since_ns)
+		m->waiting_since_ns = now_mono_ns();
+	lws_callback_on_writable(m->wsi);
+}
+
+bool vm_mux_is_vconn(const void *conn)
+{
+	return conn && *(const uint32_t *)conn == VCONN_KIND;
+}
+
+size_t vm_mux_sessions(const struct vm_mux *m)
+{
+	return m->n_vconns;
+}
+
+int64_t vm_mux_waiting_since(const struct vm_mux *m)
+{
+	return m->waiting_since_ns;
+}
+
+/* ---- connection-level messages ---- */
+
+/* An error that concerns the connection, or a session named by `session`
+ * (NULL: none), through the real connection's queue. */
+static void conn_error(struct vm_mux *m, const char *session, enum vm_error_code e,
+		       const char *message)
+{
+	char buf[640];
+	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
+	vm_metrics.rejected[e]++;
+	if (session && n > 1 && n + strlen(session) + 16 < sizeof buf) {
+		char out[sizeof buf];
+		int k = snprintf(out, sizeof out, "{\"session\":\"%s\",%s", session, buf + 1);
+		if (k > 0 && (size_t)k < sizeof out) {
+			m->env->send_control(m->conn, out, (size_t)k);
+			return;
+		}
+	}
+	m->env->send_control(m->conn, buf, n);
+}
+
+void vm_mux_error(struct vm_mux *m, enum vm_error_code e, const char *message)
+{
+	conn_error(m, NULL, e, message);
+}
+
+/* ---- vconns ---- */
+
+static size_t frame_room(void)
+{
+	size_t json = vm_encode_frame_max(VM_RETARGET_MAX_TARGETS) + 96;
+	size_t bin = BIN_RECORD(VM_RETARGET_MAX_TARGETS);
+	return json > bin ? json : bin;
+}
+
+/* The batch holds one frame of every session, plus its framing. */
+static int grow_batch(struct vm_mux *m, size_t n_sessions)
+{
+	size_t cap = 64 + n_sessions * (frame_room() + 1);
+	if (cap <= m->batch_cap)
+		return 0;
+	unsigned char *b = realloc(m->batch, LWS_PRE + cap);
+	if (!b)
+		return -ENOMEM;
+	m->batch = b;
+	m->batch_cap = cap;
+	return 0;
+}
+
+static struct vm_mux_vconn *vconn_new(struct vm_mux *m, const char *id)
+{
+	size_t slot = 0;
+	while (slot < m->n_slots && m->slots[slot])
+		slot++;
+	if (slot == MUX_MAX_SESSIONS || grow_batch(m, m->n_vconns + 1) < 0)
+		return NULL;
+	if (slot == m->n_slots) {
+		size_t n = m->n_slots ? m->n_slots * 2 : 16;
+		struct vm_mux_vconn **p = realloc(m->slots, n * sizeof *p);
+		if (!p)
+			return NULL;
+		memset(p + m->n_slots, 0, (n - m->n_slots) * sizeof *p);
+		m->slots = p;
+		m->n_slots = n;
+	}
+	struct vm_mux_vconn *vc = calloc(1, sizeof *vc);
+	if (!vc)
+		return NULL;
+	vc->frame_cap = frame_room();
+	vc->frame = malloc(vc->frame_cap);
+	vc->ctrl = malloc((size_t)VC_CTRL * (LWS_PRE + VC_CTRL_MAX));
+	if (!vc->frame || !vc->ctrl) {
+		free(vc->frame);
+		free(vc->ctrl);
+		free(vc);
+		return NULL;
+	}
+	vc->kind = VCONN_KIND;
+	vc->mux = m;
+	m->generation = (m->generation + 1) & ((1u << (32 - SID_SLOT_BITS)) - 1);
+	if (!m->generation)
+		m->generation = 1; /* sid 0 is never given */
+	vc->sid = (uint32_t)slot | (m->generation << SID_SLOT_BITS);
+	vc->id_len = (size_t)snprintf(vc->id, sizeof vc->id, "%s", id);
+	m->slots[slot] = vc;
+	m->n_vconns++;
+	return vc;
+}
+
+static struct vm_mux_vconn *by_sid(struct vm_mux *m, uint32_t sid)
+{
+	size_t slot = sid & (MUX_MAX_SESSIONS - 1);
+	struct vm_mux_vconn *vc = slot < m->n_slots ? m->slots[slot] : NULL;
+	return vc && vc->sid == sid && !vc->closing ? vc : NULL;
+}
+
+static struct vm_mux_vconn *by_id(struct vm_mux *m, const char *id)
+{
+	for (size_t i = 0; i < m->n_slots; i++) {
+		struct vm_mux_vconn *vc = m->slots[i];
+		if (vc && !vc->closing && !strcmp(vc->id, id))
+			return vc;
+	}
+	return NULL;
+}
+
+static void set_paused(struct vm_mux_vconn *vc, bool paused)
+{
+	struct vm_mux *m = vc->mux;
+	if (vc->paused == paused)
+		return;
+	vc->paused = paused;
+	m->paused += paused ? 1 : -1;
+	if (m->paused == (paused ? 1 : 0))
+		lws_rx_flow_control(m->wsi, paused ? 0 : 1);
+}
+
+/* vc stops being a consumer of its session (nothing when it is not). */
+static void vconn_detach(struct vm_mux_vconn *vc, int64_t now)
+{
+	if (!vc->attached || !vc->s)
+		return;
+	vc->attached = false;
+	vm_session_detach(vc->s, vc, now);
+	vm_metrics.clients--;
+	vc->mux->env->left(vc->s, now);
+	vc->s = NULL;
+}
+
+/* Leaves its session (when still a consumer) and frees vc. */
+static void vconn_release(struct vm_mux_vconn *vc, int64_t now)
+{
+	struct vm_mux *m = vc->mux;
+	vconn_detach(vc, now);
+	set_paused(vc, false);
+	if (vc->frame_pending)
+		m->frames_waiting--;
+	if (vc->ctrl_n)
+		m->ctrl_waiting--;
+	if (m->rx_vc == vc) {
+		m->rx_vc = NULL;
+		m->rx_discard = true;
+	}
+	m->slots[vc->sid & (MUX_MAX_SESSIONS - 1)] = NULL;
+	m->n_vconns--;
+	free(vc->frame);
+	free(vc->ctrl);
+	free(vc);
+}
+
+static unsigned char *ctrl_buf(struct vm_mux_vconn *vc, int i)
+{
+	return vc->ctrl + (size_t)i * (LWS_PRE + VC_CTRL_MAX) + LWS_PRE;
+}
+
+/* Queues a control message of vc's session: `head` is written first, then
+ * the message without its opening brace. */
+static void vconn_queue(struct vm_mux_vconn *vc, const char *head, size_t head_len,
+			const char *rest, size_t rest_len)
+{
+	struct vm_mux *m = vc->mux;
+	if (vc->ctrl_n == VC_CTRL || head_len + rest_len > VC_CTRL_MAX) {
+		vm_metrics.log_suppressed++;
+		return;
+	}
+	int at = (vc->ctrl_head + vc->ctrl_n) % VC_CTRL;
+	unsigned char *p = ctrl_buf(vc, at);
+	memcpy(p, head, head_len);
+	memcpy(p + head_len, rest, rest_len);
+	vc->ctrl_len[at] = head_len + rest_len;
+	vc->ctrl_order[at] = ++m->queued;
+	if (!vc->ctrl_n++)
+		m->ctrl_waiting++;
+	note_waiting(m);
+}
+
+static const char ready_prefix[] = "{\"type\":\"ready\",";
+
+static void send_control(struct vm_mux_vconn *vc, const char *msg, size_t len)
+{
+	char head[200];
+	int n;
+	if (len < 2 || msg[0] != '{')
+		return;
+	if (len > sizeof ready_prefix && !memcmp(msg, ready_prefix, sizeof ready_prefix - 1)) {
+		/* ready names its session already: add its number (and how
+		 * binary weights decode) */
+		if (vc->mux->binary)
+			n = snprintf(head, sizeof head,
+				     "%s\"sid\":%u,\"frames\":\"binary\",\"weight_offset\":%.1f,"
+				     "\"weight_scale\":%.17g,",
+				     ready_prefix, vc->sid, W_OFFSET, W_SCALE);
+		else
+			n = snprintf(head, sizeof head, "%s\"sid\":%u,", ready_prefix, vc->sid);
+		vconn_queue(vc, head, (size_t)n, msg + sizeof ready_prefix - 1,
+			    len - (sizeof ready_prefix - 1));
+		return;
+	}
+	n = snprintf(head, sizeof head, "{\"session\":\"%s\",", vc->id);
+	vconn_queue(vc, head, (size_t)n, msg + 1, len - 1);
+}
+
+static void put_u16(unsigned char *p, unsigned v)
+{
+	p[0] = (unsigned char)v;
+	p[1] = (unsigned char)(v >> 8);
+}
+
+static void put_u32(unsigned char *p, uint32_t v)
+{
+	for (int i = 0; i < 4; i++)
+		p[i] = (unsigned char)(v >> (8 * i));
+}
+
+static void put_f32(unsigned char *p, float f)
+{
+	uint32_t v;
+	memcpy(&v, &f, sizeof v);
+	put_u32(p, v);
+}
+
+/* A number after `key` in the frame's text; 0 when it is not there. */
+static double field(const char *msg, const char *key, const char **after)
+{
+	const char *p = strstr(msg, key);
+	char *end;
+	if (!p) {
+		*after = NULL;
+		return 0;
+	}
+	double v = strtod(p + strlen(key), &end);
+	*after = end;
+	return v;
+}
+
+/* The frame message (visemed/encode.h: seq, t, w, f0_hz, intensity_db) as
+ * one binary record; its length, 0 when it does not parse.  The text is
+ * NUL-terminated by the encoder.  [RT] */
+static size_t encode_binary(struct vm_mux_vconn *vc, const char *msg, unsigned char *out,
+			    size_t cap)
+{
+	const char *p;
+	double seq = field(msg, "\"seq\":", &p);
+	if (!p)
+		return 0;
+	const char *w = strstr(msg, "\"w\":[");
+	if (!w)
+		return 0;
+	w += 5;
+	int n = 0;
+	unsigned char *q = out + 18;
+	while (*w && *w != ']' && n < VM_RETARGET_MAX_TARGETS) {
+		char *end;
+		double x = strtod(w, &end);
+		if (end == w || (size_t)(q + 2 - out) > cap)
+			return 0;
+		x = x < -1 ? -1 : x > 1 ? 1 : x;
+		put_u16(q, (unsigned)lround((x - W_OFFSET) / W_SCALE));
+		q += 2;
+		n++;
+		w = *end == ',' ? end + 1 : end;
+	}
+	double f0 = field(msg, "\"f0_hz\":", &p);
+	double db = field(msg, "\"intensity_db\":", &p);
+	put_u32(out, vc->sid);
+	put_u32(out + 4, (uint32_t)seq);
+	put_f32(out + 8, (float)f0);
+	put_f32(out + 12, (float)db);
+	put_u16(out + 16, (unsigned)n);
+	return (size_t)(q - out);
+}
+
+void vm_mux_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
+{
+	struct vm_mux_vconn *vc = p;
+	struct vm_mux *m = vc->mux;
+	if (kind == VM_SEND_CONTROL) {
+		send_control(vc, msg, len);
+		return;
+	}
+	if (vc->closing || len < 2)
+		return;
+	size_t n;
+	if (m->binary) {
+		n = encode_binary(vc, msg, vc->frame, vc->frame_cap);
+	} else {
+		n = (size_t)snprintf((char *)vc->frame, vc->frame_cap, "{\"session\":\"%s\",", vc->id);
+		if (n + len - 1 > vc->frame_cap)
+			return;
+		memcpy(vc->frame + n, msg + 1, len - 1);
+		n += len - 1;
+	}
+	if (!n)
+		return;
+	vc->frame_len = n;
+	if (vc->frame_pending)
+		vm_metrics.frames_dropped++; /* latest frame wins */
+	else
+		m->frames_waiting++;
+	vc->frame_pending = true;
+	vc->frame_order = ++m->queued;
+	note_waiting(m);
+}
+
+void vm_mux_close(void *p)
+{
+	struct vm_mux_vconn *vc = p;
+	vc->closing = true;
+	note_waiting(vc->mux);
+}
+
+bool vm_mux_frame_pending(void *p)
+{
+	return ((struct vm_mux_vconn *)p)->frame_pending;
+}
+
+void vm_mux_pause(void *p, bool paused)
+{
+	set_paused(p, paused);
+}
+
+/* ---- writing ---- */
+
+static void after_write(struct vm_mux *m)
+{
+	m->waiting_since_ns = (m->frames_waiting || m->ctrl_waiting) ? now_mono_ns() : 0;
+	if (m->frames_waiting || m->ctrl_waiting)
+		lws_callback_on_writable(m->wsi);
+}
+
+/* One batch of the frames that may leave (those queued before their
+ * session's next control message).  1: nothing to send, 0: sent, -1: the
+ * socket failed. */
+static int write_frames(struct vm_mux *m)
+{
+	if (!m->frames_waiting)
+		return 1;
+	unsigned char *start = m->batch + LWS_PRE, *p = start;
+	size_t count = 0;
+	if (m->binary)
+		p += BIN_HEADER;
+	else {
+		static const char head[] = "{\"type\":\"frames\",\"frames\":[";
+		memcpy(p, head, sizeof head - 1);
+		p += sizeof head - 1;
+	}
+	for (size_t i = 0; i < m->n_slots; i++) {
+		struct vm_mux_vconn *vc = m->slots[i];
+		if (!vc || !vc->frame_pending ||
+		    (vc->ctrl_n && vc->ctrl_order[vc->ctrl_head] < vc->frame_order))
+			continue;
+		if (!m->binary && count)
+			*p++ = ',';
+		memcpy(p, vc->frame, vc->frame_len);
+		p += vc->frame_len;
+		vc->frame_pending = false;
+		vc->in_batch = true;
+		m->frames_waiting--;
+		count++;
+	}
+	if (!count)
+		return 1;
+	if (m->binary) {
+		start[0] = 'F';
+		start[1] = 1;
+		put_u16(start + 2, (unsigned)(count > 65535 ? 65535 : count));
+	} else {
+		*p++ = ']';
+		*p++ = '}';
+	}
+	size_t len = (size_t)(p - start);
+	int r = lws_write(m->wsi, start, len, m->binary ? LWS_WRITE_BINARY : LWS_WRITE_TEXT);
+	vm_metrics.mux_batches++;
+	/* asap sessions may make their next frame now */
+	for (size_t i = 0; i < m->n_slots; i++) {
+		struct vm_mux_vconn *vc = m->slots[i];
+		if (!vc || !vc->in_batch)
+			continue;
+		vc->in_batch = false;
+		if (vc->attached && vc->s)
+			vm_session_writable(vc->s, vc);
+	}
+	return r < (int)len ? -1 : 0;
+}
+
+/* One control message of one session (round robin over the sessions). */
+static int write_control(struct vm_mux *m)
+{
+	if (!m->ctrl_waiting)
+		return 1;
+	for (size_t k = 0; k < m->n_slots; k++) {
+		size_t i = (m->ctrl_cursor + k) % m->n_slots;
+		struct vm_mux_vconn *vc = m->slots[i];
+		if (!vc || !vc->ctrl_n ||
+		    (vc->frame_pending && vc->frame_order < vc->ctrl_order[vc->ctrl_head]))
+			continue;
+		unsigned char *buf = ctrl_buf(vc, vc->ctrl_head);
+		size_t len = vc->ctrl_len[vc->ctrl_head];
+		if (lws_write(m->wsi, buf, len, LWS_WRITE_TEXT) < (int)len)
+			return -1;
+		vc->ctrl_head = (vc->ctrl_head + 1) % VC_CTRL;
+		if (!--vc->ctrl_n)
+			m->ctrl_waiting--;
+		m->ctrl_cursor = i + 1;
+		return 0;
+	}
+	return 1; /* each waits for a frame before it */
+}
+
+/* The vconns that closed and have nothing more to say go. */
+static void reap(struct vm_mux *m)
+{
+	int64_t now = 0;
+	for (size_t i = 0; i < m->n_slots; i++) {
+		struct vm_mux_vconn *vc = m->slots[i];
+		if (!vc || !vc->closing || vc->ctrl_n)
+			continue;
+		if (!now)
+			now = now_mono_ns();
+		vconn_release(vc, now);
+	}
+}
+
+int vm_mux_writable(struct vm_mux *m)
+{
+	int r = write_control(m);
+	if (r == 1)
+		r = write_frames(m);
+	if (r < 0)
+		return -1;
+	reap(m);
+	after_write(m);
+	return r;
+}
+
+void vm_mux_flush(struct vm_mux *m)
+{
+	if (!m->frames_waiting || lws_partial_buffered(m->wsi))
+		return; /* its POLLOUT (note_waiting asked) writes them */
+	if (write_frames(m) < 0) {
+		lws_set_timeout(m->wsi, PENDING_TIMEOUT_USER_OK, LWS_TO_KILL_ASYNC);
+		return;
+	}
+	after_write(m);
+}
+
+/* ---- receiving ---- */
+
+static void join(struct vm_mux *m, const char *id, const char *output, int64_t now)
+{
+	char path[96], checked[72], why[256];
+	snprintf(path, sizeof path, "/v1/sessions/%s", id);
+	if (!vm_protocol_session_id(path, checked, sizeof checked) || strcmp(checked, id)) {
+		conn_error(m, NULL, VM_ERR_BAD_FIELD,
+			   "session: an id of 1-64 characters A-Za-z0-9_.-");
+		return;
+	}
+	struct vm_mux_vconn *vc = by_id(m, id);
+	if (vc) {
+		snprintf(why, sizeof why, "session %s is already on this connection (sid %u): "
+					  "one connection joins a session once", id, vc->sid);
+		conn_error(m, id, VM_ERR_BAD_FIELD, why);
+		return;
+	}
+	if (!(m->grant.roles & (VM_ROLE_WATCH | VM_ROLE_PRODUCE)) ||
+	    !vm_auth_session_allowed(m->env->auth(), &m->grant, id)) {
+		snprintf(why, sizeof why, "this token may not use session %s (its sessions and roles)",
+			 id);
+		conn_error(m, id, VM_ERR_FORBIDDEN, why);
+		return;
+	}
+	enum vm_error_code e = VM_ERR_TOO_MANY_SESSIONS;
+	struct vm_session *s = m->env->open_session(id, now, &e, why, sizeof why);
+	if (!s) {
+		conn_error(m, id, e, why);
+		return;
+	}
+	vc = vconn_new(m, id);
+	if (!vc) {
+		m->env->left(s, now);
+		conn_error(m, id, VM_ERR_LIMIT, "out of memory for another session on this connection");
+		return;
+	}
+	vc->s = s;
+	char msg[160];
+	int n = snprintf(msg, sizeof msg, "{\"type\":\"joined\",\"session\":\"%s\",\"sid\":%u}", id,
+			 vc->sid);
+	vconn_queue(vc, msg, 1, msg + 1, (size_t)n - 1);
+	if (vm_session_attach_output(s, vc, &m->who, output, now) == 0) {
+		vc->attached = true;
+		vm_metrics.clients++;
+	} else {
+		vc->closing = true; /* the error is queued; it leaves after it */
+		m->env->left(s, now);
+		vc->s = NULL;
+	}
+}
+
+void vm_mux_text(struct vm_mux *m, const char *msg, size_t len, int64_t now)
+{
+	cJSON *root = cJSON_ParseWithLength(msg, len);
+	if (!root || !cJSON_IsObject(root)) {
+		cJSON_Delete(root);
+		conn_error(m, NULL, VM_ERR_BAD_JSON, "not a JSON object");
+		return;
+	}
+	const cJSON *sj = cJSON_GetObjectItemCaseSensitive(root, "session");
+	const cJSON *tj = cJSON_GetObjectItemCaseSensitive(root, "type");
+	const char *type = cJSON_IsString(tj) ? tj->valuestring : "";
+	if (!cJSON_IsString(sj)) {
+		conn_error(m, NULL, VM_ERR_BAD_FIELD,
+			   "session: every message on /v1/mux names its session "
+			   "(\"session\": \"npc-7\")");
+		goto out;
+	}
+	const char *id = sj->valuestring;
+	if (!strcmp(type, "join")) {
+		const cJSON *oj = cJSON_GetObjectItemCaseSensitive(root, "output");
+		join(m, id, cJSON_IsString(oj) ? oj->valuestring : NULL, now);
+		goto out;
+	}
+	struct vm_mux_vconn *vc = by_id(m, id);
+	char why[200];
+	if (!vc) {
+		snprintf(why, sizeof why, "session %.64s is not on this connection: send {\"type\": "
+					  "\"join\", \"session\": \"%.64s\"} first", id, id);
+		conn_error(m, id, VM_ERR_NOT_STARTED, why);
+		goto out;
+	}
+	if (!strcmp(type, "leave")) {
+		char msg2[128];
+		int n = snprintf(msg2, sizeof msg2, "{\"type\":\"left\",\"session\":\"%s\"}", id);
+		vconn_detach(vc, now);
+		vconn_queue(vc, msg2, 1, msg2 + 1, (size_t)n - 1);
+		vc->closing = true;
+		goto out;
+	}
+	if (!(m->grant.roles & VM_ROLE_PRODUCE)) {
+		conn_error(m, id, VM_ERR_FORBIDDEN,
+			   "this connection's token may watch, not produce: it may send join and "
+			   "leave only (its roles lack \"produce\")");
+		goto out;
+	}
+	if (vc->attached && vc->s)
+		vm_session_text(vc->s, vc, msg, len, now);
+out:
+	cJSON_Delete(root);
+}
+
+void vm_mux_audio(struct vm_mux *m, const void *data, size_t len, bool first, bool last,
+		  int64_t now)
+{
+	const unsigned char *p = data;
+	char why[200];
+	if (first) {
+		m->hdr_len = 0;
+		m->rx_vc = NULL;
+		m->rx_discard = false;
+		m->rx_started = false;
+	}
+	if (m->rx_discard)
+		return;
+	while (m->hdr_len < 4 && len) {
+		m->hdr[m->hdr_len++] = *p++;
+		len--;
+	}
+	if (m->hdr_len < 4) {
+		if (last) {
+			snprintf(why, sizeof why, "a binary message of %zu bytes: on /v1/mux it begins "
+						  "with its session's sid, 4 bytes little-endian",
+				 m->hdr_len);
+			conn_error(m, NULL, VM_ERR_BAD_FIELD, why);
+		}
+		return;
+	}
+	if (!m->rx_vc) {
+		uint32_t sid = (uint32_t)m->hdr[0] | (uint32_t)m->hdr[1] << 8 |
+			       (uint32_t)m->hdr[2] << 16 | (uint32_t)m->hdr[3] << 24;
+		m->rx_vc = by_sid(m, sid);
+		if (!m->rx_vc || !m->rx_vc->attached) {
+			m->rx_vc = NULL;
+			m->rx_discard = true;
+			snprintf(why, sizeof why, "binary message for sid %u, which is no session of "
+						  "this connection (joined and ready give the sids); "
+						  "discarded", sid);
+			conn_error(m, NULL, VM_ERR_BAD_FIELD, why);
+			return;
+		}
+		if (!(m->grant.roles & VM_ROLE_PRODUCE)) {
+			m->rx_discard = true;
+			conn_error(m, m->rx_vc->id, VM_ERR_FORBIDDEN,
+				   "this connection's token may watch, not produce: audio discarded");
+			return;
+		}
+	}
+	if (!len && !last)
+		return;
+	vm_session_audio(m->rx_vc->s, m->rx_vc, p, len, !m->rx_started, last, now);
+	m->rx_started = true;
+}
+
+/* ---- life ---- */
+
+int vm_mux_new(struct lws *wsi, void *conn, const struct vm_client *who, const struct vm_grant *g,
+	       bool binary, const struct vm_mux_env *env, struct vm_mux **out)
+{
+	struct vm_mux *m = calloc(1, sizeof *m);
+	if (!m)
+		return -ENOMEM;
+	m->wsi = wsi;
+	m->conn = conn;
+	m->who = *who;
+	m->grant = *g;
+	m->binary = binary;
+	m->env = env;
+	if (grow_batch(m, 16) < 0) {
+		free(m);
+		return -ENOMEM;
+	}
+	*out = m;
+	return 0;
+}
+
+void vm_mux_drop_session(struct vm_mux *m, struct vm_session *s, enum vm_error_code e,
+			 const char *message, int64_t now)
+{
+	for (size_t i = 0; i < m->n_slots; i++) {
+		struct vm_mux_vconn *vc = m->slots[i];
+		if (!vc || vc->s != s)
+			continue;
+		if (vc->attached) {
+			vm_session_detach(s, vc, now);
+			vm_metrics.clients--;
+		}
+		vc->attached = false;
+		vc->s = NULL;
+		char buf[512];
+		size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
+		vm_metrics.rejected[e]++;
+		send_control(vc, buf, n);
+		vc->closing = true;
+	}
+}
+
+void vm_mux_free(struct vm_mux *m, int64_t now)
+{
+	if (!m)
+		return;
+	for (size_t i = 0; i < m->n_slots; i++)
+		if (m->slots[i])
+			vconn_release(m->slots[i], now);
+	free(m->slots);
+	free(m->batch);
+	free(m);
+}

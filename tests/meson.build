@@ -68,6 +68,9 @@ test('session',
 if lws_dep.found()
   test('serve', python, args: [files('test_serve.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
+  # Many sessions over one connection (/v1/mux), JSON and binary frames.
+  test('mux', python, args: [files('test_mux.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
   # Timings of TTS engines and aligners over WebSocket (format in phonemes).
   test('formats', python, args: [files('test_formats.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

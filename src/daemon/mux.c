@@ -630,7 +630,7 @@ void vm_mux_text(struct vm_mux *m, const char *msg, size_t len, int64_t now)
 		goto out;
 	}
 	struct vm_mux_vconn *vc = by_id(m, id);
-	char why[200];
+	char why[320];
 	if (!vc) {
 		snprintf(why, sizeof why, "session %.64s is not on this connection: send {\"type\": "
 					  "\"join\", \"session\": \"%.64s\"} first", id, id);

@@ -1,0 +1,277 @@
+"""/v1/mux end to end (docs/PROTOCOL.md "Many sessions on one connection"):
+the real daemon, real WebSocket clients, speech from visemed say, each
+session's frames compared with its own `visemed render`."""
+import asyncio
+import json
+import os
+import struct
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
+import tap  # noqa: E402
+
+import websockets  # noqa: E402
+
+from serve_util import Daemon, arun, note, start_msg  # noqa: E402
+from test_serve import assert_same_frames, speech  # noqa: E402
+
+W_SCALE = 2.0 / 65535.0
+
+
+class Mux:
+    """A /v1/mux connection: every message it receives, by session."""
+
+    def __init__(self, ws):
+        self.ws = ws
+        self.msgs = []  # (session or None, message)
+        self.binary = []  # decoded binary frames
+        self.task = asyncio.ensure_future(self._read())
+        self.sid = {}
+
+    @classmethod
+    async def open(cls, d, query=""):
+        ws = await websockets.connect(d.url(None, "/v1/mux" + query), max_size=None)
+        return cls(ws)
+
+    async def _read(self):
+        try:
+            async for m in self.ws:
+                if isinstance(m, bytes):
+                    self.binary.extend(decode_binary(m))
+                    continue
+                o = json.loads(m)
+                if o["type"] == "frames":
+                    for f in o["frames"]:
+                        self.msgs.append((f.get("session"), f))
+                else:
+                    self.msgs.append((o.get("session"), o))
+        except websockets.ConnectionClosed:
+            pass
+
+    async def send(self, o):
+        await self.ws.send(json.dumps(o) if isinstance(o, dict) else o)
+
+    async def audio(self, session, pcm, chunk=3200):
+        sid = self.sid[session]
+        for i in range(0, len(pcm), chunk):
+            await self.ws.send(struct.pack("<I", sid) + pcm[i:i + chunk])
+
+    def of(self, session, type_):
+        return [m for s, m in self.msgs if s == session and m["type"] == type_]
+
+    async def wait(self, pred, timeout=30, what="a message"):
+        t = 0.0
+        while not pred():
+            assert t < timeout, f"timed out waiting for {what}: {self.msgs[-5:]}"
+            await asyncio.sleep(0.02)
+            t += 0.02
+
+    async def join(self, session, **extra):
+        await self.send(dict({"type": "join", "session": session}, **extra))
+        await self.wait(lambda: self.of(session, "joined") or self.of(session, "error"),
+                        what=f"joined {session}")
+        j = self.of(session, "joined")
+        assert j, self.of(session, "error")
+        self.sid[session] = j[0]["sid"]
+        return j[0]["sid"]
+
+    async def close(self):
+        await self.ws.close()
+        await self.task
+
+
+def decode_binary(m):
+    """The binary frames message: 'F', version 1, u16 count, then records
+    (u32 sid, u32 seq, f32 f0_hz, f32 intensity_db, u16 n, n x u16)."""
+    assert m[0:1] == b"F" and m[1] == 1, m[:4]
+    (count,) = struct.unpack_from("<H", m, 2)
+    out, at = [], 4
+    for _ in range(count):
+        sid, seq, f0, db, n = struct.unpack_from("<IIffH", m, at)
+        at += 18
+        w = struct.unpack_from(f"<{n}H", m, at)
+        at += 2 * n
+        out.append({"sid": sid, "seq": seq, "f0_hz": f0, "intensity_db": db,
+                    "w": [-1.0 + q * W_SCALE for q in w]})
+    assert at == len(m), (at, len(m))
+    return out
+
+
+async def produce(mx, session, sp, pacing, **extra):
+    await mx.send(dict(start_msg(sp.rate, pacing), session=session, **extra))
+    await mx.wait(lambda: mx.of(session, "ready") or mx.of(session, "error"), what="ready")
+    assert mx.of(session, "ready"), mx.of(session, "error")
+    await mx.send({"type": "phonemes", "session": session, "alphabet": "espeak",
+                   "items": sp.items})
+    await mx.audio(session, sp.pcm)
+    await mx.send({"type": "end", "session": session})
+
+
+def test_sessions_equal_render():
+    """Four sessions, asap and realtime, on one connection: each session's
+    frames equal its own render; ready gives each its sid."""
+    plan = [("mx-fox", "fox", "asap"), ("mx-bob", "bob", "realtime"),
+            ("mx-sea", "sea", "asap"), ("mx-rain", "rain", "realtime")]
+
+    async def main(d):
+        mx = await Mux.open(d)
+        for sess, _, _ in plan:
+            await mx.join(sess)
+        await asyncio.gather(*(produce(mx, s, speech(t), p) for s, t, p in plan))
+        await mx.wait(lambda: all(mx.of(s, "ended") for s, _, _ in plan), timeout=60,
+                      what="every ended")
+        for sess, text, pacing in plan:
+            sp = speech(text)
+            ready = mx.of(sess, "ready")[0]
+            assert ready["sid"] == mx.sid[sess] and ready["session"] == sess, ready
+            frames = mx.of(sess, "frame")
+            want = sp.render()
+            assert all(f["session"] == sess for f in frames)
+            assert_same_frames(frames, want, f"{sess} ({pacing})", daemon=d)
+            if pacing == "asap":
+                assert [f["seq"] for f in frames] == list(range(len(want))), sess
+            else:
+                assert len(frames) >= len(want) - d.loss_ok() - 2, (len(frames), len(want))
+            assert mx.of(sess, "ended")[0]["reason"] == "end"
+            note(f"{sess} {pacing}: {len(frames)} of {len(want)} frames equal to render")
+        assert d.counter("visemed_mux_batches_total") > 0
+        await mx.close()
+
+    with Daemon() as d:
+        arun(main(d))
+
+
+def test_bad_input_stays_in_its_session():
+    """Bad JSON fields, an unknown type, odd-length audio and a bad start on
+    one session: errors name it, the other session equals render."""
+    async def main(d):
+        mx = await Mux.open(d)
+        await mx.join("good")
+        await mx.join("bad")
+        sp = speech("fox")
+        await mx.send({"type": "start", "session": "bad", "sample_rate": -5})
+        await mx.send({"type": "nonsense", "session": "bad"})
+        await mx.send(start_msg(sp.rate, "asap", session="bad"))
+        await mx.send({"type": "phonemes", "session": "bad", "alphabet": "espeak",
+                       "items": [{"p": "a", "start": 5.0, "end": 1.0}]})
+        await mx.ws.send(struct.pack("<I", mx.sid["bad"]) + b"\x01\x02\x03")
+        await produce(mx, "good", sp, "asap")
+        await mx.wait(lambda: mx.of("good", "ended"), what="good's ended")
+        errs = mx.of("bad", "error")
+        assert len(errs) >= 3, errs
+        assert not mx.of("good", "error"), mx.of("good", "error")
+        assert_same_frames(mx.of("good", "frame"), sp.render(), "good", daemon=d)
+        assert len(mx.of("good", "frame")) == len(sp.render())
+        note(f"bad session's errors: {[e['code'] for e in errs]}")
+        await mx.close()
+
+    with Daemon() as d:
+        arun(main(d))
+
+
+def test_connection_errors():
+    """A session joined twice, an unknown sid, a truncated header, a message
+    without session, one for a session not joined: clear errors, and the
+    connection goes on."""
+    async def main(d):
+        mx = await Mux.open(d)
+        await mx.join("twice")
+        await mx.send({"type": "join", "session": "twice"})
+        await mx.ws.send(struct.pack("<I", 987654) + b"\0\0")
+        await mx.ws.send(b"\x01\x00")
+        await mx.send({"type": "start", "sample_rate": 16000})
+        await mx.send({"type": "end", "session": "never"})
+        await mx.send("{not json")
+        await mx.wait(lambda: len([m for _, m in mx.msgs if m["type"] == "error"]) >= 6,
+                      what="six errors")
+        errs = [m for _, m in mx.msgs if m["type"] == "error"]
+        text = " | ".join(e["message"] for e in errs)
+        assert "already on this connection" in text, text
+        assert "sid 987654" in text, text
+        assert "2 bytes" in text and "4 bytes little-endian" in text, text
+        assert "names its session" in text, text
+        assert "not on this connection" in text, text
+        assert not any(e["fatal"] for e in errs if "already" in e["message"]), errs
+        await mx.join("after")  # still usable
+        note(text)
+        await mx.close()
+
+    with Daemon() as d:
+        arun(main(d))
+
+
+def test_binary_frames_decode_to_json():
+    """A binary consumer and a JSON consumer of the same sessions (the
+    default set and live2d, whose ParamMouthForm is signed): the same
+    values within the encoding's resolution."""
+    async def main(d):
+        prod = await Mux.open(d)
+        js = await Mux.open(d)
+        bn = await Mux.open(d, "?frames=binary")
+        sp = speech("bob")
+        for sess, out in (("b-vis", None), ("b-l2d", "live2d")):
+            await prod.join(sess)
+            extra = {"output": out} if out else {}
+            await js.join(sess, **extra)
+            await bn.join(sess, **extra)
+        await asyncio.gather(produce(prod, "b-vis", sp, "asap"),
+                             produce(prod, "b-l2d", sp, "asap"))
+        for c in (js, bn):
+            await c.wait(lambda c=c: c.of("b-vis", "ended") and c.of("b-l2d", "ended"),
+                         what="ended")
+        ready = bn.of("b-l2d", "ready")[0]
+        assert ready["frames"] == "binary" and ready["weight_offset"] == -1.0, ready
+        assert abs(ready["weight_scale"] - W_SCALE) < 1e-12, ready
+        worst, signed = 0.0, False
+        for sess in ("b-vis", "b-l2d"):
+            sid = bn.sid[sess]
+            got = {f["seq"]: f for f in bn.binary if f["sid"] == sid}
+            want = js.of(sess, "frame")
+            assert len(got) == len(want) == len(sp.render()), (sess, len(got), len(want))
+            for f in want:
+                g = got[f["seq"]]
+                assert len(g["w"]) == len(f["w"])
+                for a, b in zip(g["w"], f["w"]):
+                    worst = max(worst, abs(a - b))
+                    signed = signed or b < -0.01
+                assert abs(g["f0_hz"] - f["f0_hz"]) < 1e-3
+                assert abs(g["intensity_db"] - f["intensity_db"]) < 1e-3
+        assert worst <= W_SCALE / 2 + 1e-6, worst
+        assert signed, "live2d's ParamMouthForm went below 0"
+        note(f"binary vs JSON: largest weight difference {worst:.2e} (resolution {W_SCALE:.2e})")
+        for c in (prod, js, bn):
+            await c.close()
+
+    with Daemon() as d:
+        arun(main(d))
+
+
+def test_ownership_across_mux_and_plain():
+    """A session a mux connection started cannot be started by a plain
+    connection (not_producer), which may still watch it."""
+    async def main(d):
+        mx = await Mux.open(d)
+        await mx.join("owned")
+        sp = speech("sea")
+        await mx.send(dict(start_msg(sp.rate, "realtime"), session="owned"))
+        await mx.wait(lambda: mx.of("owned", "ready"), what="ready")
+        plain = await websockets.connect(d.url("owned"))
+        await plain.send(json.dumps(start_msg(sp.rate, "asap")))
+        while True:
+            o = json.loads(await asyncio.wait_for(plain.recv(), 10))
+            if o["type"] == "error":
+                break
+        assert o["code"] == "not_producer", o
+        await mx.send({"type": "end", "session": "owned"})
+        await mx.wait(lambda: mx.of("owned", "ended"), what="ended")
+        await plain.close()
+        await mx.close()
+
+    with Daemon() as d:
+        arun(main(d))
+
+
+if __name__ == "__main__":
+    tap.run([test_sessions_equal_render, test_bad_input_stays_in_its_session,
+             test_connection_errors, test_binary_frames_decode_to_json,
+             test_ownership_across_mux_and_plain])

@@ -153,6 +153,7 @@ static struct {
 	const char *label;
 	const char *dump;
 	bool verbose;
+	int mux; /* --mux M: the sessions over M /v1/mux connections; 0: a socket each */
 } opt = {
 	.host = "127.0.0.1",
 	.n = 100,
@@ -170,6 +171,17 @@ static struct {
 
 /* ---- sessions ---- */
 
+struct sess;
+/* A /v1/mux connection of --mux: its sessions' messages share the socket. */
+struct link {
+	struct lws *wsi;
+	bool connecting, established, closed, failed;
+	char *rx;
+	size_t rx_len;
+	bool rx_overflow;
+};
+#define LINK_RX_MAX (8u << 20)
+
 struct sess {
 	int idx;
 	char path[48];
@@ -178,6 +190,9 @@ struct sess {
 	int64_t next_check; /* the pump looks at it again from then on */
 	bool connecting, established, closed, failed;
 	bool write_req;
+	struct link *link; /* --mux: its connection */
+	bool join_sent;
+	uint32_t sid; /* 0: not joined yet */
 	/* producer */
 	bool start_sent;
 	int phon_sent;        /* phoneme messages sent: seconds [0, phon_sent) covered */
@@ -199,6 +214,7 @@ struct sess {
 static struct {
 	struct lws_context *ctx;
 	struct sess *s;
+	struct link *links;
 	int64_t t0, t_win, t_rec, t_end;
 	atomic_bool stop;
 	lws_sorted_usec_list_t pump_sul;
@@ -497,6 +513,20 @@ static int tx_next(struct sess *s, int64_t now, bool raw)
 	enum lws_write_protocol kind = LWS_WRITE_TEXT;
 	enum { START, PHON, AUDIO } what;
 	uint64_t k = 0;
+	size_t pre = 0; /* --mux: the session's name, or its sid */
+	if (opt.mux && !s->join_sent) {
+		n = (size_t)snprintf((char *)p, cap, "{\"type\":\"join\",\"session\":\"load-%d\"}",
+				     s->idx);
+		if (lws_write(s->wsi, p, n, LWS_WRITE_TEXT) < (int)n)
+			return -1;
+		s->join_sent = true;
+		return 1;
+	}
+	if (opt.mux) {
+		pre = (size_t)snprintf((char *)p, cap, "{\"session\":\"load-%d\"", s->idx);
+		p += pre;
+		cap -= pre;
+	}
 	if (!s->start_sent) {
 		what = START;
 		n = (size_t)snprintf((char *)p, cap,
@@ -510,6 +540,8 @@ static int tx_next(struct sess *s, int64_t now, bool raw)
 			s->phon_sent++;
 			return 1;
 		}
+	} else if (opt.mux && !s->sid) {
+		return 0; /* its audio waits for its number (joined) */
 	} else {
 		what = AUDIO;
 		uint64_t due = samples_due(s, now);
@@ -531,6 +563,19 @@ static int tx_next(struct sess *s, int64_t now, bool raw)
 		}
 		n = (size_t)k * 2;
 		kind = LWS_WRITE_BINARY;
+		if (opt.mux) { /* 4 bytes of sid, little-endian, then the PCM */
+			memmove(p - pre + 4, p, n);
+			p -= pre;
+			for (int b = 0; b < 4; b++)
+				p[b] = (unsigned char)(s->sid >> (8 * b));
+			n += 4;
+			pre = 0;
+		}
+	}
+	if (pre) { /* the text message joins the session's name */
+		p[0] = ',';
+		p -= pre;
+		n += pre;
 	}
 	int r;
 	if (raw)
@@ -690,6 +735,122 @@ static void on_receive(struct sess *s, struct lws *wsi, const void *in, size_t l
 	}
 }
 
+/* --mux: a message of a link, for its sessions (their names are load-N). */
+static void on_link_message(char *m, size_t len, int64_t arrival, int64_t wire)
+{
+	static const char key[] = "\"session\":\"load-";
+	if (!strncmp(m, "{\"type\":\"frames\",", 17)) {
+		for (char *p = strstr(m, key); p; p = strstr(p, key)) {
+			int i = atoi(p + sizeof key - 1);
+			char *q = strstr(p, "\"seq\":");
+			if (!q || i < 0 || i >= opt.n)
+				break;
+			char *e;
+			uint64_t seq = strtoull(q + 6, &e, 10);
+			double t = !strncmp(e, ",\"t\":", 5) ? strtod(e + 5, NULL) : -1;
+			on_frame(&g.s[i], seq, t, arrival, wire);
+			p = e;
+		}
+		return;
+	}
+	char *p = strstr(m, key);
+	if (!p) {
+		fprintf(stderr, "loadgen: mux: %.*s\n", (int)(len > 300 ? 300 : len), m);
+		return;
+	}
+	int i = atoi(p + sizeof key - 1);
+	if (i < 0 || i >= opt.n)
+		return;
+	if (strstr(m, "\"type\":\"joined\"")) {
+		char *q = strstr(m, "\"sid\":");
+		g.s[i].sid = q ? (uint32_t)strtoul(q + 6, NULL, 10) : 0;
+		return;
+	}
+	on_message(&g.s[i], m, len, arrival, wire);
+}
+
+static void on_link_receive(struct link *l, struct lws *wsi, const void *in, size_t len)
+{
+	int64_t arrival = now_ns();
+	int fd = lws_get_socket_fd(wsi);
+	int64_t wire = fd >= 0 && fd < RX_TS_FDS ? rx_ts[fd] : 0;
+	if (lws_frame_is_binary(wsi))
+		return;
+	if (lws_is_first_fragment(wsi)) {
+		l->rx_len = 0;
+		l->rx_overflow = false;
+	}
+	if (l->rx_len + len >= LINK_RX_MAX)
+		l->rx_overflow = true;
+	if (!l->rx_overflow) {
+		memcpy(l->rx + l->rx_len, in, len);
+		l->rx_len += len;
+	}
+	if (lws_is_final_fragment(wsi) && !l->rx_overflow) {
+		l->rx[l->rx_len] = 0;
+		on_link_message(l->rx, l->rx_len, arrival, wire);
+	}
+}
+
+/* The sessions of link l (every opt.mux-th from its index). */
+static void link_sessions(struct link *l, bool established, bool closed)
+{
+	for (int i = (int)(l - g.links); i < opt.n; i += opt.mux) {
+		struct sess *s = &g.s[i];
+		if (established && !s->established) {
+			s->wsi = l->wsi;
+			s->established = true;
+			s->connecting = false;
+			g.established++;
+		}
+		if (closed && !s->closed && s->established) {
+			s->closed = true;
+			g.closed++;
+		}
+		if (closed && !s->established && !s->failed) {
+			s->failed = true;
+			s->connecting = false;
+			g.failed++;
+		}
+	}
+}
+
+static int link_callback(struct lws *wsi, enum lws_callback_reasons reason, void *user,
+			 void *in, size_t len)
+{
+	struct link *l = user;
+	switch (reason) {
+	case LWS_CALLBACK_CLIENT_ESTABLISHED: {
+		int one = 1, fd = lws_get_socket_fd(wsi);
+		if (fd >= 0)
+			setsockopt(fd, SOL_SOCKET, SO_TIMESTAMPNS, &one, sizeof one);
+		l->established = true;
+		l->connecting = false;
+		link_sessions(l, true, false);
+		break;
+	}
+	case LWS_CALLBACK_CLIENT_RECEIVE:
+		on_link_receive(l, wsi, in, len);
+		break;
+	case LWS_CALLBACK_CLIENT_CONNECTION_ERROR:
+		if (l && !l->failed) {
+			l->failed = true;
+			fprintf(stderr, "loadgen: mux connection error: %s\n", in ? (const char *)in : "?");
+			link_sessions(l, false, true);
+		}
+		break;
+	case LWS_CALLBACK_CLIENT_CLOSED:
+		if (l && !l->closed) {
+			l->closed = true;
+			link_sessions(l, false, true);
+		}
+		break;
+	default:
+		break;
+	}
+	return 0;
+}
+
 /* ---- lws ---- */
 
 static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in,
@@ -741,6 +902,7 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 
 static const struct lws_protocols protocols[] = {
 	{"loadgen", callback, 0, RX_MAX, 0, NULL, 0},
+	{"loadgen-mux", link_callback, 0, 65536, 0, NULL, 0},
 	{NULL, NULL, 0, 0, 0, NULL, 0},
 };
 
@@ -766,6 +928,27 @@ static void connect_session(struct sess *s)
 	}
 }
 
+static void connect_link(struct link *l)
+{
+	struct lws_client_connect_info i;
+	memset(&i, 0, sizeof i);
+	i.context = g.ctx;
+	i.address = opt.host;
+	i.port = opt.port;
+	i.path = "/v1/mux";
+	i.host = opt.host;
+	i.origin = opt.host;
+	i.ietf_version_or_minus_one = -1;
+	i.userdata = l;
+	i.local_protocol_name = "loadgen-mux";
+	i.pwsi = &l->wsi;
+	l->connecting = true;
+	if (!lws_client_connect_via_info(&i) && !l->failed) {
+		l->failed = true;
+		link_sessions(l, false, true);
+	}
+}
+
 static void finish(void);
 
 /* Every millisecond: connect whoever is due, send (or wake) whoever has data
@@ -777,6 +960,22 @@ static void pump(lws_sorted_usec_list_t *sul)
 		struct sess *s = &g.s[i];
 		if (now < s->next_check)
 			continue;
+		if (opt.mux && !s->established && !s->failed) {
+			struct link *l = s->link;
+			if (!l->connecting && !l->established && !l->failed && now >= s->connect_at)
+				connect_link(l);
+			continue;
+		}
+		if (opt.mux) { /* one socket for many: never wait for its POLLOUT */
+			if (s->closed || !wants_tx(s, now)) {
+				s->next_check = s->closed ? INT64_MAX : next_due(s);
+				continue;
+			}
+			for (int k = 0; k < 8 && !lws_partial_buffered(s->wsi); k++)
+				if (tx_next(s, now, false) <= 0)
+					break;
+			continue;
+		}
 		if (!s->connecting && !s->established && !s->failed) {
 			if (now >= s->connect_at)
 				connect_session(s);
@@ -1265,6 +1464,8 @@ static const char usage[] =
 	"                       lws's writable callback (an epoll_ctl pair and a\n"
 	"                       /dev/urandom read each); direct-lws: lws_write()\n"
 	"                       from the pump\n"
+	"  --mux M              the sessions over M /v1/mux connections (session i on\n"
+	"                       connection i %% M), each joining its session first\n"
 	"  --sndbuf BYTES       SO_SNDBUF of each connection (default: the kernel's);\n"
 	"                       small values exercise short writes and full sockets\n"
 	"  --collect-ms MS      with libev: after each wake-up, wait MS ms and take\n"
@@ -1298,6 +1499,7 @@ static int parse_args(int argc, char **argv)
 		{"evlib", required_argument, NULL, 'e'},
 		{"send", required_argument, NULL, 'S'},
 		{"sndbuf", required_argument, NULL, 'B'},
+		{"mux", required_argument, NULL, 'X'},
 		{"collect-ms", required_argument, NULL, 'C'},
 		{"label", required_argument, NULL, 'L'},
 		{"dump", required_argument, NULL, 'D'},
@@ -1376,6 +1578,9 @@ static int parse_args(int argc, char **argv)
 		case 'B':
 			opt.sndbuf = atoi(optarg);
 			break;
+		case 'X':
+			opt.mux = atoi(optarg);
+			break;
 		case 'C':
 			opt.collect_ms = atof(optarg);
 			break;
@@ -1438,6 +1643,13 @@ int main(int argc, char **argv)
 	g.tx_cap = LWS_PRE + (size_t)RATE * 2 * (MAX_CATCHUP_S > UPFRONT_MSG_S ? MAX_CATCHUP_S : UPFRONT_MSG_S) + 65536;
 	g.tx = xcalloc(g.tx_cap, 1);
 	g.s = xcalloc((size_t)opt.n, sizeof *g.s);
+	if (opt.mux) {
+		g.links = xcalloc((size_t)opt.mux, sizeof *g.links);
+		for (int i = 0; i < opt.mux; i++)
+			g.links[i].rx = xcalloc(LINK_RX_MAX + 1, 1);
+		for (int i = 0; i < opt.n; i++)
+			g.s[i].link = &g.links[i % opt.mux];
+	}
 	if (opt.dump && !(g.dump = fopen(opt.dump, "w"))) {
 		fprintf(stderr, "loadgen: cannot write %s\n", opt.dump);
 		return 1;

@@ -40,6 +40,8 @@
 #   --reps R          run each N R times (outputs OUT/run-N-R.txt ...)
 #   --perf S          record `perf record -g` of the daemon for S seconds in the
 #                     middle of the window (OUT/perf-N.data)
+#   --mux M           (passed to loadgen) the N sessions over M /v1/mux
+#                     connections instead of one socket each
 #   anything else starting with -- is passed to loadgen (--mode upfront,
 #   --duration 20, --warmup 5, --stagger 2, --utterance 25, --evlib ev, ...)
 set -eu
@@ -106,6 +108,8 @@ cat >"$cfg" <<EOF
   "listen": {"address": "127.0.0.1", "port": 0},
   "limits": {
     "max_sessions": $((max + 16)),
+    "max_sessions_per_address": $((max + 16)),
+    "max_connections_per_address": $((max + 16)),
     "max_phonemes_queued": $phonemes,
     "session_idle_timeout_s": $idle
   }

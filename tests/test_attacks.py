@@ -198,6 +198,8 @@ def test_error_texts_are_utf8_and_nul_refused():
     1007 on invalid UTF-8).  "start\\u0000x" is not start."""
     async def main(d):
         c = await Client.open(d.url("utf8"), "c")
+        await c.send("")  # an empty first message: no buffer yet (UBSan found a NULL memcpy)
+        await c.error("bad_json")
         await c.send('{"type": "' + "a" * 39 + '\u20ac\u20ac"}')
         e = await c.error("unknown_type")
         note(f"cut type: {e['message']!r}")

@@ -897,7 +897,8 @@ static bool text_complete(struct conn *c, const void *in, size_t len, bool first
 				vm_metrics.rx_buffer_bytes += cap - c->rx_cap;
 				c->rx_cap = cap;
 			}
-			memcpy(c->rx + c->rx_len, in, len);
+			if (len) /* an empty message may come before any buffer */
+				memcpy(c->rx + c->rx_len, in, len);
 			c->rx_len += len;
 		}
 	}

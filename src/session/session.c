@@ -1462,6 +1462,8 @@ static void on_speak(struct vm_session *s, void *conn, const cJSON *o, int64_t n
  * strings end there, so "start\u0000x" would read as "start". */
 static bool has_nul(const char *msg, size_t len)
 {
+	if (!len)
+		return false;
 	if (memchr(msg, '\0', len))
 		return true;
 	for (size_t i = 0; i + 6 <= len; i++) {

@@ -50,12 +50,13 @@ def run(*args, timeout=60):
 
 
 class Speech:
-    """visemed say TEXT -o DIR: the PCM bytes, the phoneme items and the
-    frames render makes of them."""
+    """visemed say [SAY_OPTS] TEXT -o DIR: the PCM bytes, the phoneme items
+    and the frames render makes of them.  say_opts: e.g. ("--tts-voice",
+    "en-gb", "--speed", "140") (bench/soak.py varies the material)."""
 
-    def __init__(self, name, text):
+    def __init__(self, name, text, say_opts=()):
         self.dir = os.path.join(TMP, "say-" + name)
-        r = run("say", text, "-o", self.dir)
+        r = run("say", *say_opts, text, "-o", self.dir)
         assert r.returncode == 0, f"say {text!r}: {r.stderr}"
         self.wav = os.path.join(self.dir, "speech.wav")
         self.jsonl = os.path.join(self.dir, "phonemes.jsonl")

@@ -417,6 +417,21 @@ def test_devices_lists_the_input():
     assert any(x[2].startswith("JACK") for x in rows), f"the JACK system device: {r.stdout}"
 
 
+def retry_device_lost(d, measure, attempts=3):
+    """measure(), again when it failed on a device_lost: a starved machine
+    makes the JACK server drop its client (xruns), the daemon says so and
+    reopens the device (test_capture_survives_the_sound_server_restarting
+    checks that); the measurement is made again once it is back."""
+    for attempt in range(attempts):
+        try:
+            return measure()
+        except AssertionError as e:
+            if "device_lost" not in str(e) or attempt == attempts - 1:
+                raise
+            print(f"# the device was lost (a busy machine?), attempt {attempt + 1}: {e}")
+            assert d.wait_metric("visemed_capture_up", 1, 10) == 1, d.log()[-800:]
+
+
 @needs_jack
 def test_capture_frames_from_real_speech():
     d = Daemon(CAPTURE_ENV, "--capture")
@@ -424,19 +439,7 @@ def test_capture_frames_from_real_speech():
         assert d.wait_metric("visemed_capture_up", 1, 5) == 1, d.log()[-800:]
         assert "visemed: capture: recording from 'default' at 16000 Hz" in d.our_lines(), \
             d.our_lines()
-        for attempt in range(3):
-            try:
-                result = asyncio.run(mic_consumer(d.port))
-                break
-            except AssertionError as e:
-                # A starved machine makes the JACK server drop its client
-                # (xruns): the daemon says device_lost and reopens the
-                # device, which test_capture_survives_the_sound_server_
-                # restarting checks.  Here: measure again once it is back.
-                if "device_lost" not in str(e) or attempt == 2:
-                    raise
-                print(f"# the device was lost (a busy machine?), attempt {attempt + 1}: {e}")
-                assert d.wait_metric("visemed_capture_up", 1, 10) == 1, d.log()[-800:]
+        result = retry_device_lost(d, lambda: asyncio.run(mic_consumer(d.port)))
         missed = d.metric("visemed_frames_skipped_total") + \
             d.metric("visemed_frames_dropped_total")
         assert d.metric("visemed_capture_up") == 1
@@ -563,7 +566,8 @@ def test_capture_recognises_by_default():
     d = Daemon(CAPTURE_ENV, "--capture", config={"capture": {"phonemes": None}})
     try:
         assert d.wait_metric("visemed_capture_up", 1, 5) == 1, d.log()[-800:]
-        result = asyncio.run(recognising_watcher(d.port, 2 * PERIOD_S + 0.5))
+        result = retry_device_lost(d, lambda: asyncio.run(
+            recognising_watcher(d.port, 2 * PERIOD_S + 0.5)))
         missed = d.metric("visemed_frames_skipped_total") + \
             d.metric("visemed_frames_dropped_total")
         assert d.http("/healthz") == (200, "ok\n")

@@ -12,6 +12,8 @@
 struct vm_recogniser {
 	const struct vm_recogniser_ops *ops;
 	void *impl;
+	bool finished; /* vm_recogniser_finish() was called */
+	int err;       /* a failure sticks until a reset */
 };
 
 void vm_recogniser_config_init(struct vm_recogniser_config *c, double sample_rate_hz)
@@ -89,22 +91,51 @@ void vm_recogniser_free(struct vm_recogniser *r)
 
 int vm_recogniser_reset(struct vm_recogniser *r)
 {
-	return r ? r->ops->reset(r->impl) : -EINVAL;
+	if (!r)
+		return -EINVAL;
+	r->finished = false;
+	int e = r->ops->reset(r->impl);
+	r->err = e < 0 ? e : 0;
+	return e;
+}
+
+static int push(struct vm_recogniser *r, const float *f, const int16_t *s, size_t n)
+{
+	if (!r || (n && !f && !s))
+		return -EINVAL;
+	if (r->finished)
+		return -EPIPE;
+	if (r->err)
+		return r->err;
+	int e = r->ops->push(r->impl, f, s, n);
+	if (e < 0)
+		r->err = e;
+	return e;
 }
 
 int vm_recogniser_push_f32(struct vm_recogniser *r, const float *x, size_t n)
 {
-	return r ? r->ops->push(r->impl, x, NULL, n) : -EINVAL;
+	return push(r, x, NULL, n);
 }
 
 int vm_recogniser_push_s16(struct vm_recogniser *r, const int16_t *x, size_t n)
 {
-	return r ? r->ops->push(r->impl, NULL, x, n) : -EINVAL;
+	return push(r, NULL, x, n);
 }
 
 int vm_recogniser_finish(struct vm_recogniser *r)
 {
-	return r ? r->ops->finish(r->impl) : -EINVAL;
+	if (!r)
+		return -EINVAL;
+	if (r->finished)
+		return 0;
+	if (r->err)
+		return r->err;
+	r->finished = true;
+	int e = r->ops->finish(r->impl);
+	if (e < 0)
+		r->err = e;
+	return e;
 }
 
 int vm_recogniser_next(struct vm_recogniser *r, struct vm_recognised *out)

@@ -15,13 +15,16 @@
 
 #include "visemed/recognise.h"
 
+/* The stream's state of the public functions (a push after finish is
+ * -EPIPE, an error sticks until a reset, a second finish does nothing, bad
+ * arguments are -EINVAL) is kept by recognise.c: a back end's push, finish
+ * and reset are called only on a stream they may work on. */
 struct vm_recogniser_ops {
 	const char *name;
 	int (*make)(const struct vm_recogniser_config *c, void **impl, char *why, size_t why_len);
 	void (*destroy)(void *impl);
 	int (*reset)(void *impl);
-	/* n samples: f (float) or else s (16-bit); both NULL with n > 0 is
-	 * -EINVAL */
+	/* n samples: f (float) or else s (16-bit) */
 	int (*push)(void *impl, const float *f, const int16_t *s, size_t n);
 	int (*finish)(void *impl);
 	int (*next)(void *impl, struct vm_recognised *out);

@@ -119,7 +119,6 @@ struct allphone {
 	size_t q_head, q_n, q_cap;
 
 	bool in_utt, finished;
-	int err; /* a decoder failure sticks */
 	/* At the end: the stream's last RATE sample, and its end in the
 	 * caller's samples, which the last phoneme ends at exactly. */
 	int64_t end16;
@@ -460,8 +459,7 @@ static int ap_reset(void *impl)
 	r->seg_n = r->carry_n = 0;
 	r->q_head = r->q_n = 0;
 	r->finished = false;
-	r->err = start_utt(r);
-	return r->err;
+	return start_utt(r);
 }
 
 /* ---- final phonemes ---- */
@@ -775,12 +773,6 @@ static int take_block(struct allphone *r, const float *x, size_t n, bool last)
 static int ap_push(void *impl, const float *f, const int16_t *s, size_t n)
 {
 	struct allphone *r = impl;
-	if (!r || (n > 0 && !f && !s))
-		return -EINVAL;
-	if (r->finished)
-		return -EPIPE;
-	if (r->err)
-		return r->err;
 	r->pushed += n;
 	for (size_t i = 0; i < n; i++) {
 		float v = f ? f[i] : (float)s[i] / 32768.0f;
@@ -789,7 +781,7 @@ static int ap_push(void *impl, const float *f, const int16_t *s, size_t n)
 			r->in_n = 0;
 			int e = take_block(r, r->in, r->in_block, false);
 			if (e < 0)
-				return r->err = e;
+				return e;
 		}
 	}
 	return 0;
@@ -798,12 +790,6 @@ static int ap_push(void *impl, const float *f, const int16_t *s, size_t n)
 static int ap_finish(void *impl)
 {
 	struct allphone *r = impl;
-	if (!r)
-		return -EINVAL;
-	if (r->finished)
-		return 0;
-	if (r->err)
-		return r->err;
 	r->finished = true;
 	int e = 0;
 	if (r->in_n > 0 || r->rs)
@@ -816,14 +802,12 @@ static int ap_finish(void *impl)
 	if (e == 0)
 		e = read_segments(r);
 	if (e < 0)
-		return r->err = e;
+		return e;
 	/* The stream's end, in the caller's samples: the resampler's output
 	 * may be a sample short or long of it. */
 	r->end_s = (double)r->pushed / r->cfg.sample_rate_hz;
 	r->end16 = (int64_t)llround(r->end_s * RATE);
-	if ((e = commit(r, r->end16, 0, ALL, r->end_s)) < 0)
-		return r->err = e;
-	return 0;
+	return commit(r, r->end16, 0, ALL, r->end_s);
 }
 
 const struct vm_recogniser_ops vm_recogniser_allphone_ops = {

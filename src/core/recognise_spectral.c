@@ -184,7 +184,6 @@ struct spectral {
 
 	struct vm_recognised *q;
 	size_t q_head, q_n, q_cap;
-	int err;
 };
 
 static double mel(double f)
@@ -228,7 +227,6 @@ static void clear_stream(struct spectral *r)
 	memset(r->cep_sum, 0, sizeof r->cep_sum);
 	r->have_run = r->have_out = false;
 	r->q_head = r->q_n = 0;
-	r->err = 0;
 }
 
 static int sp_make(const struct vm_recogniser_config *c, void **out, char *why, size_t why_len)
@@ -516,14 +514,6 @@ static int advance(struct spectral *r)
 static int sp_push(void *impl, const float *f, const int16_t *s, size_t n)
 {
 	struct spectral *r = impl;
-	if (!r)
-		return -EINVAL;
-	if (r->finished)
-		return -EPIPE;
-	if (r->err)
-		return r->err;
-	if (n && !f && !s)
-		return -EINVAL;
 	int cap = r->win + r->hop;
 	for (size_t i = 0; i < n;) {
 		while (i < n && r->x_n < cap) {
@@ -545,7 +535,7 @@ static int sp_push(void *impl, const float *f, const int16_t *s, size_t n)
 			memmove(r->raw, r->raw + r->hop, (size_t)r->x_n * sizeof *r->raw);
 			int e = advance(r);
 			if (e < 0)
-				return r->err = e;
+				return e;
 		}
 	}
 	return 0;
@@ -554,13 +544,7 @@ static int sp_push(void *impl, const float *f, const int16_t *s, size_t n)
 static int sp_finish(void *impl)
 {
 	struct spectral *r = impl;
-	if (!r)
-		return -EINVAL;
-	if (r->finished)
-		return 0;
-	if (r->err)
-		return r->err;
-	r->finished = true;
+	r->finished = true; /* advance() takes the frames without right context */
 	int e = advance(r);
 	end_run(r);
 	double end = (double)r->pushed / r->rate;
@@ -570,7 +554,7 @@ static int sp_finish(void *impl)
 	} else if (!e && r->decided == 0 && end > 0) {
 		e = queue(r, 0, 0.0, end); /* shorter than a window: the rest class */
 	}
-	return e < 0 ? (r->err = e) : 0;
+	return e;
 }
 
 static int sp_next(void *impl, struct vm_recognised *out)

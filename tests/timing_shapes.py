@@ -6,6 +6,8 @@ character alignment and a Montreal Forced Aligner multi-speaker TextGrid.
 Shared by test_cli_render.py and test_formats.py."""
 import json
 
+from textgrid import textgrid_long  # the same directory (tests/)
+
 # The sentence the files describe and its words' phone counts in espeak-ng's
 # en-us events (b 0 b | m E t | p a m | b aI | D @2 | m a p): words are
 # rebuilt from the phoneme events by these counts.
@@ -148,26 +150,15 @@ def mfa_textgrid(phonemes, duration_s):
     ARPAbet-free: the phones in espeak mnemonics, times to 3 decimals as
     some tools round them (so the intervals overlap or leave gaps under
     1 ms)."""
-    def tier(name, items):
-        s = (f'    item [{tier.n}]:\n        class = "IntervalTier"\n'
-             f'        name = "{name}"\n        xmin = 0\n        xmax = {duration_s}\n'
-             f'        intervals: size = {len(items)}\n')
-        for k, (a, b, t) in enumerate(items, 1):
-            s += (f'        intervals [{k}]:\n            xmin = {a}\n            xmax = {b}\n'
-                  f'            text = "{t}"\n')
-        tier.n += 1
-        return s
-    tier.n = 1
     ph = []
     for x in phonemes:
         if x["end"] <= x["start"]:
             continue
         # rounded independently, as a tool printing 3 decimals does
-        ph.append((round(x["start"] + 0.0004, 3), round(x["end"] - 0.0004, 3),
-                   "" if x["p"].startswith("_") else x["p"]))
-    wd = [(round(s, 3), round(e, 3), w) for w, s, e in words(phonemes)]
-    empty = [(0, duration_s, "")]
-    head = ('File type = "ooTextFile"\nObject class = "TextGrid"\n\nxmin = 0\n'
-            f'xmax = {duration_s}\ntiers? <exists>\nsize = 4\nitem []:\n')
-    return (head + tier("speaker1 - words", wd) + tier("speaker1 - phones", ph)
-            + tier("speaker2 - words", empty) + tier("speaker2 - phones", empty))
+        ph.append(("" if x["p"].startswith("_") else x["p"], round(x["start"] + 0.0004, 3),
+                   round(x["end"] - 0.0004, 3)))
+    wd = [(w, round(s, 3), round(e, 3)) for w, s, e in words(phonemes)]
+    empty = [("", 0, duration_s)]
+    return textgrid_long([("speaker1 - words", wd, False), ("speaker1 - phones", ph, False),
+                          ("speaker2 - words", empty, False),
+                          ("speaker2 - phones", empty, False)], duration_s)

@@ -8,6 +8,10 @@ copied by hand; crashing inputs the fuzzers found are kept as found-*."""
 import math
 import os
 import struct
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from textgrid import textgrid_long, textgrid_short  # noqa: E402  (tests/textgrid.py)
 
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "corpus")
 
@@ -32,38 +36,6 @@ write("phoneme", "name-diphthong", b"\x00diphthong")
 FIG1 = [("", 0.0, 0.1), ("h", 0.1, 0.18), ("@", 0.18, 0.26), ("l", 0.26, 0.34),
         ("@U", 0.34, 0.6), ("", 0.6, 0.8)]
 WORDS = [("", 0.0, 0.1), ("hello", 0.1, 0.6), ("", 0.6, 0.8)]
-
-
-def textgrid_long(tiers, xmax):
-    out = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "", "xmin = 0 ",
-           f"xmax = {xmax} ", "tiers? <exists> ", f"size = {len(tiers)} ", "item []: "]
-    for i, (name, items, points) in enumerate(tiers, 1):
-        out += [f"    item [{i}]:",
-                f'        class = "{"TextTier" if points else "IntervalTier"}" ',
-                f'        name = "{name}" ', "        xmin = 0 ", f"        xmax = {xmax} "]
-        if points:
-            out.append(f"        points: size = {len(items)} ")
-            for j, (t, mark) in enumerate(items, 1):
-                out += [f"        points [{j}]:", f"            number = {t} ",
-                        f'            mark = "{mark}" ']
-        else:
-            out.append(f"        intervals: size = {len(items)} ")
-            for j, (s, a, b) in enumerate(items, 1):
-                out += [f"        intervals [{j}]:", f"            xmin = {a} ",
-                        f"            xmax = {b} ", f'            text = "{s}" ']
-    return "\n".join(out) + "\n"
-
-
-def textgrid_short(tiers, xmax):
-    out = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "", "0", str(xmax),
-           "<exists>", str(len(tiers))]
-    for name, items, points in tiers:
-        out += ['"TextTier"' if points else '"IntervalTier"', f'"{name}"', "0", str(xmax),
-                str(len(items))]
-        for it in items:
-            out += [str(it[0]), f'"{it[1]}"'] if points else [str(it[1]), str(it[2]),
-                                                               f'"{it[0]}"']
-    return "\n".join(out) + "\n"
 
 
 mfa = [("words", WORDS, False), ("phones", FIG1, False)]

@@ -1516,10 +1516,19 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 	return 0;
 }
 
+/* A write goes to the socket in one send() of up to TX_PACKET_MAX bytes
+ * (libwebsockets would otherwise cut it at the protocol's receive size,
+ * 4096, and send one piece per pass of the event loop: a mux connection's
+ * batch of a thousand frames is some 300 kB).  A read takes up to
+ * RX_READ_MAX bytes (one buffer for the daemon, not one per connection):
+ * a mux connection brings the audio of all its sessions. */
+#define TX_PACKET_MAX (1u << 20)
+#define RX_READ_MAX 65536
+
 static const struct lws_protocols protocols[] = {
 	/* First: WebSocket connections without a subprotocol and HTTP land
 	 * here; clients asking for visemed.v1 too. */
-	{"visemed.v1", callback, sizeof(struct conn), 4096, 0, NULL, 0},
+	{"visemed.v1", callback, sizeof(struct conn), 4096, 0, NULL, TX_PACKET_MAX},
 	{VM_WATCH_PROTOCOL_NAME, vm_watch_callback, 0, 0, 0, NULL, 0},
 	{VM_SINK_VTS_PROTOCOL, vm_sink_vts_callback, 0, 4096, 0, NULL, 0},
 	{NULL, NULL, 0, 0, 0, NULL, 0},
@@ -1812,6 +1821,7 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 	info.protocols = protocols;
 	info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_VALIDATE_UTF8;
 	info.fd_limit_per_thread = 0;
+	info.pt_serv_buf_size = RX_READ_MAX;
 	info.timeout_secs = 10;
 	if (cfg->tls.cert[0]) {
 		info.options |= LWS_SERVER_OPTION_DO_SSL_GLOBAL_INIT;

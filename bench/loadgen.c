@@ -6,8 +6,9 @@
  * One libwebsockets client context (on libev, i.e. epoll, by default: lws's
  * own poll() loop costs O(N) per wakeup and would make the client the
  * bottleneck), one connection per session; each connection is both the
- * producer and a consumer of /v1/sessions/load-<i>.
- * Session i connects at stagger * i / N.  On connecting it sends `start`
+ * producer and a consumer of /v1/sessions/load-<i>; or (--mux M) M
+ * /v1/mux connections, session i on connection i % M, joined as load-<i>.
+ * Session i connects (joins) at stagger * i / N.  On connecting it sends `start`
  * (16 kHz s16le, realtime pacing, lookahead 120 ms), then:
  *
  *   stream   (default) 16 kHz PCM in real time, one CHUNK ms message every
@@ -967,6 +968,10 @@ static void pump(lws_sorted_usec_list_t *sul)
 			continue;
 		}
 		if (opt.mux) { /* one socket for many: never wait for its POLLOUT */
+			if (now < s->connect_at) { /* it joins at its own time */
+				s->next_check = s->connect_at;
+				continue;
+			}
 			if (s->closed || !wants_tx(s, now)) {
 				s->next_check = s->closed ? INT64_MAX : next_due(s);
 				continue;
@@ -1465,7 +1470,8 @@ static const char usage[] =
 	"                       /dev/urandom read each); direct-lws: lws_write()\n"
 	"                       from the pump\n"
 	"  --mux M              the sessions over M /v1/mux connections (session i on\n"
-	"                       connection i %% M), each joining its session first\n"
+	"                       connection i %% M), each joining its session at its\n"
+	"                       time of the stagger\n"
 	"  --sndbuf BYTES       SO_SNDBUF of each connection (default: the kernel's);\n"
 	"                       small values exercise short writes and full sockets\n"
 	"  --collect-ms MS      with libev: after each wake-up, wait MS ms and take\n"

@@ -31,6 +31,7 @@ struct fake {
 	bool closed;
 	bool busy; /* pretend the frame slot is still full */
 	bool paused; /* the session asked to stop reading from it */
+	bool shared; /* cannot be paused alone (a session of a mux connection) */
 };
 
 static void fake_send(void *conn, const char *msg, size_t len, enum vm_send_kind kind)
@@ -57,9 +58,13 @@ static bool fake_pending(void *conn)
 	return ((struct fake *)conn)->busy;
 }
 
-static void fake_pause(void *conn, bool paused)
+static bool fake_pause(void *conn, bool paused)
 {
-	((struct fake *)conn)->paused = paused;
+	struct fake *f = conn;
+	if (f->shared)
+		return false;
+	f->paused = paused;
+	return true;
 }
 
 static const struct vm_session_ops ops = {
@@ -751,6 +756,53 @@ static void test_realtime_audio_waits_for_the_tick(void **state)
 	fake_clear(&a);
 }
 
+/* A producer that cannot be held back (a mux connection's session) is
+ * never paused: what lies within the frames' horizon (10 s) and the pending
+ * buffer (8192 samples) is taken, the rest refused with one too_early, and
+ * audio is taken again once the frames have moved on.  A producer that can
+ * be paused is paused instead (TCP holds it back) and loses nothing. */
+static void test_unpausable_producer_refused_beyond_horizon(void **state)
+{
+	int16_t pcm[1600] = {0};
+	for (int shared = 0; shared < 2; shared++) {
+		struct vm_session *s = session(4);
+		struct fake a = {.shared = shared, .busy = true}; /* no frame leaves */
+		vm_session_attach(s, &a, NULL, 1);
+		text(s, &a, start_msg, 1);
+		uint64_t refused0 = vm_metrics.audio_refused_samples;
+		uint64_t paused0 = vm_metrics.producers_paused;
+		for (int i = 0; i < 120; i++) /* 12 s at once */
+			vm_session_audio(s, &a, pcm, sizeof pcm, true, true, 2);
+		char code[64];
+		int too_early = 0;
+		for (int i = 0; i < a.n; i++)
+			too_early += !strcmp(type_of(&a, i, code, sizeof code), "error") &&
+				     !strcmp(code, "too_early");
+		uint64_t refused = vm_metrics.audio_refused_samples - refused0;
+		if (shared) {
+			assert_false(a.paused);
+			assert_int_equal(too_early, 1);
+			assert_int_equal(refused, 12 * 16000 - 10 * 16000 - 8192);
+			assert_int_equal(vm_metrics.producers_paused, paused0);
+		} else {
+			assert_true(vm_metrics.producers_paused > paused0);
+			assert_int_equal(too_early, 0);
+			assert_int_equal(refused, 0);
+		}
+		/* the frames move on; a second more is taken whole */
+		a.busy = false;
+		vm_session_writable(s, &a);
+		vm_session_audio(s, &a, pcm, sizeof pcm, true, true, 3);
+		assert_int_equal(vm_metrics.audio_refused_samples - refused0, refused);
+		text(s, &a, "{\"type\":\"end\"}", 4);
+		vm_session_writable(s, &a);
+		double taken = shared ? (10 * 16000 + 8192 + 1600) / 16000.0 : 12.1;
+		assert_float_equal(ended_duration(&a), taken, 1e-9);
+		vm_session_free(s);
+		fake_clear(&a);
+	}
+}
+
 static void test_realtime_skips_missed_ticks(void **state)
 {
 	struct vm_session *s = session(4);
@@ -1049,6 +1101,7 @@ int main(void)
 		cmocka_unit_test(test_realtime_pacing),
 		cmocka_unit_test(test_realtime_audio_waits_for_the_tick),
 		cmocka_unit_test(test_realtime_skips_missed_ticks),
+		cmocka_unit_test(test_unpausable_producer_refused_beyond_horizon),
 		cmocka_unit_test(test_audio_fragments_and_odd_length),
 		cmocka_unit_test(test_phoneme_errors_keep_the_good),
 		cmocka_unit_test(test_error_messages_are_utf8),

@@ -38,7 +38,6 @@ struct vm_mux_vconn {
 	struct vm_session *s; /* NULL once the session is gone */
 	bool attached;        /* a consumer of s */
 	bool closing;         /* leaves once its queue is written */
-	bool paused;
 	bool in_batch;
 	uint32_t sid;
 	char id[72];
@@ -68,7 +67,6 @@ struct vm_mux {
 	uint64_t queued;
 	size_t frames_waiting, ctrl_waiting; /* vconns with a frame, with a control message */
 	size_t ctrl_cursor;                  /* where the next look for control begins */
-	int paused;                          /* vconns that asked to pause reading */
 	int64_t waiting_since_ns;
 	unsigned char *batch; /* LWS_PRE + batch_cap */
 	size_t batch_cap;
@@ -214,17 +212,6 @@ static struct vm_mux_vconn *by_id(struct vm_mux *m, const char *id)
 	return NULL;
 }
 
-static void set_paused(struct vm_mux_vconn *vc, bool paused)
-{
-	struct vm_mux *m = vc->mux;
-	if (vc->paused == paused)
-		return;
-	vc->paused = paused;
-	m->paused += paused ? 1 : -1;
-	if (m->paused == (paused ? 1 : 0))
-		lws_rx_flow_control(m->wsi, paused ? 0 : 1);
-}
-
 /* vc stops being a consumer of its session (nothing when it is not). */
 static void vconn_detach(struct vm_mux_vconn *vc, int64_t now)
 {
@@ -242,7 +229,6 @@ static void vconn_release(struct vm_mux_vconn *vc, int64_t now)
 {
 	struct vm_mux *m = vc->mux;
 	vconn_detach(vc, now);
-	set_paused(vc, false);
 	if (vc->frame_pending)
 		m->frames_waiting--;
 	if (vc->ctrl_n)
@@ -422,11 +408,6 @@ void vm_mux_close(void *p)
 bool vm_mux_frame_pending(void *p)
 {
 	return ((struct vm_mux_vconn *)p)->frame_pending;
-}
-
-void vm_mux_pause(void *p, bool paused)
-{
-	set_paused(p, paused);
 }
 
 /* ---- writing ---- */

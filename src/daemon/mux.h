@@ -75,6 +75,5 @@ size_t vm_mux_sessions(const struct vm_mux *m);
 void vm_mux_send(void *vc, const char *msg, size_t len, enum vm_send_kind kind);
 void vm_mux_close(void *vc);
 bool vm_mux_frame_pending(void *vc);
-void vm_mux_pause(void *vc, bool paused);
 
 #endif

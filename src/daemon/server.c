@@ -329,15 +329,16 @@ static bool conn_frame_pending(void *p)
 	return ((struct conn *)p)->frame_pending;
 }
 
-static void conn_pause(void *p, bool paused)
+/* A session of a mux connection is never held back: holding the socket
+ * would hold every other session on it. */
+static bool conn_pause(void *p, bool paused)
 {
-	if (vm_mux_is_vconn(p)) {
-		vm_mux_pause(p, paused);
-		return;
-	}
+	if (vm_mux_is_vconn(p))
+		return false;
 	struct conn *c = p;
 	if (!c->closing)
 		lws_rx_flow_control(c->wsi, paused ? 0 : 1);
+	return true;
 }
 
 static int admit_start(void *conn, const struct vm_session *self,

@@ -60,6 +60,10 @@ int vm_metrics_render(const struct vm_metrics *m, char *buf, size_t cap)
 	metric(&o, "visemed_producers_paused_total", "counter",
 	       "Times the daemon stopped reading a producer until its audio was analysed.",
 	       m->producers_paused);
+	metric(&o, "visemed_audio_refused_samples_total", "counter",
+	       "Samples of sessions on mux connections refused for running further ahead of "
+	       "their frames than the daemon holds (too_early).",
+	       m->audio_refused_samples);
 	metric(&o, "visemed_frames_skipped_total", "counter",
 	       "Frames of missed ticks, skipped rather than sent in a burst.",
 	       m->frames_skipped);

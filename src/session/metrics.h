@@ -23,6 +23,7 @@ struct vm_metrics {
 	uint64_t ticks, ticks_late;
 	uint64_t ticks_over_budget; /* frames made before all audio was analysed */
 	uint64_t producers_paused;  /* times a producer's reading was paused */
+	uint64_t audio_refused_samples; /* a mux session's audio beyond its horizon */
 	uint64_t ring_overruns;
 	uint64_t rejected[VM_ERR_COUNT];
 	size_t rx_buffer_bytes; /* held by connections for text messages */

@@ -142,6 +142,7 @@ struct vm_session {
 	uint64_t analysed;  /* samples the pipeline has taken */
 	bool finished;      /* the pipeline has been told the audio ended */
 	void *paused;       /* the producer, while it is paused */
+	bool audio_refused; /* refuse_beyond() has told the producer */
 	/* the producer's timings in a TTS engine's format (visemed/timing.h),
 	 * made by its first such `phonemes`: the decoder holds the last mark
 	 * until the next message or the end of the audio gives its end */
@@ -1546,15 +1547,17 @@ static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_sam
 	}
 }
 
+/* Holds conn back (NULL: lets the one held go).  A producer that cannot be
+ * held alone (a session of a mux connection) is not: s->paused stays NULL. */
 static void set_paused(struct vm_session *s, void *conn)
 {
 	if (s->paused == conn)
 		return;
 	if (s->cfg.ops->pause && s->paused)
 		s->cfg.ops->pause(s->paused, false);
-	s->paused = conn;
-	if (s->cfg.ops->pause && conn) {
-		s->cfg.ops->pause(conn, true);
+	s->paused = NULL;
+	if (s->cfg.ops->pause && conn && s->cfg.ops->pause(conn, true)) {
+		s->paused = conn;
 		vm_metrics.producers_paused++;
 	}
 }
@@ -1590,16 +1593,44 @@ size_t vm_session_analyse(struct vm_session *s)
 	return k;
 }
 
+/* Audio of a producer that cannot be held back (its connection carries
+ * other sessions): what the frames' horizon and the pending buffer take is
+ * taken, the rest refused; the producer is told once until its audio fits
+ * again.  Its frames then equal render of the audio taken. */
+static void refuse_beyond(struct vm_session *s, const uint8_t *p, size_t n_samples)
+{
+	size_t width = enc_width(s->enc);
+	size_t k = s->pending_len ? 0 : analysable(s, n_samples);
+	analyse_samples(s, p, k);
+	size_t fit = (PENDING_BYTES - s->pending_len) / width;
+	if (fit > n_samples - k)
+		fit = n_samples - k;
+	memcpy(s->pending + s->pending_len, p + k * width, fit * width);
+	s->pending_len += fit * width;
+	s->samples += k + fit;
+	size_t refused = n_samples - k - fit;
+	vm_metrics.audio_refused_samples += refused;
+	if (!refused || s->audio_refused)
+		return;
+	s->audio_refused = true;
+	errorf(s, s->producer, VM_ERR_TOO_EARLY,
+	       "audio more than %.0f s ahead of this session's frames, on a connection that "
+	       "carries other sessions and so cannot be held back: %zu samples refused (send "
+	       "audio at most that far ahead of the frames received)",
+	       vm_pipeline_audio_ahead_s(s->p) + (double)PENDING_BYTES / width / s->rate, refused);
+}
+
 /* Received samples wait in the pending buffer: an asap utterance's are
  * analysed at once, a realtime one's at the tick, as far as the frames
  * allow; the producer is paused while the buffer is nearly full. */
 static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
 {
 	size_t width = enc_width(s->enc), bytes = n_samples * width;
-	s->samples += n_samples;
 	if (s->pending_len + bytes > PENDING_BYTES)
 		vm_session_analyse(s); /* make room, as far as the frames allow */
 	if (s->pending_len + bytes <= PENDING_BYTES) {
+		s->samples += n_samples;
+		s->audio_refused = false;
 		memcpy(s->pending + s->pending_len, p, bytes);
 		s->pending_len += bytes;
 		if (PENDING_BYTES - s->pending_len < PENDING_ROOM && s->producer)
@@ -1608,6 +1639,13 @@ static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_sample
 			vm_session_analyse(s);
 		return;
 	}
+	if (s->producer)
+		set_paused(s, s->producer);
+	if (s->producer && !s->paused) {
+		refuse_beyond(s, p, n_samples);
+		return;
+	}
+	s->samples += n_samples;
 	/* More than the buffer holds in one piece, while it is full with audio
 	 * far ahead of the frames (a message larger than the buffer): taken as
 	 * it is, though the frames that need the oldest of it may differ. */

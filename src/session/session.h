@@ -58,8 +58,11 @@ struct vm_session_ops {
 	/* True while conn still holds an unsent frame (asap pacing waits). */
 	bool (*frame_pending)(void *conn);
 	/* Optional: stop (true) or resume (false) reading from conn, while
-	 * the audio it sent waits to be analysed (TCP then slows it down). */
-	void (*pause)(void *conn, bool paused);
+	 * the audio it sent waits to be analysed (TCP then slows it down).
+	 * Returns false when conn cannot be held back alone (a session of a
+	 * connection that carries others): its audio beyond the frames'
+	 * horizon is then refused with too_early. */
+	bool (*pause)(void *conn, bool paused);
 	/* Optional: admits a start (returns 0) or refuses it (a negative errno
 	 * and the reason in why: the session answers too_many_sessions), e.g.
 	 * for limits across sessions.  Called with the session's own claim

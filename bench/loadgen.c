@@ -155,6 +155,7 @@ static struct {
 	const char *dump;
 	bool verbose;
 	int mux; /* --mux M: the sessions over M /v1/mux connections; 0: a socket each */
+	bool binary; /* --binary: the mux connections' frames in binary */
 } opt = {
 	.host = "127.0.0.1",
 	.n = 100,
@@ -180,8 +181,10 @@ struct link {
 	char *rx;
 	size_t rx_len;
 	bool rx_overflow;
+	int *by_slot; /* --binary: session index of each sid's slot, -1: none */
 };
 #define LINK_RX_MAX (8u << 20)
+#define SID_SLOT_MASK ((1u << 20) - 1) /* a sid's slot (docs/PROTOCOL.md) */
 
 struct sess {
 	int idx;
@@ -765,9 +768,36 @@ static void on_link_message(char *m, size_t len, int64_t arrival, int64_t wire)
 	if (strstr(m, "\"type\":\"joined\"")) {
 		char *q = strstr(m, "\"sid\":");
 		g.s[i].sid = q ? (uint32_t)strtoul(q + 6, NULL, 10) : 0;
+		struct link *l = g.s[i].link;
+		if (l->by_slot && (g.s[i].sid & SID_SLOT_MASK) < (uint32_t)opt.n)
+			l->by_slot[g.s[i].sid & SID_SLOT_MASK] = i;
 		return;
 	}
 	on_message(&g.s[i], m, len, arrival, wire);
+}
+
+static uint32_t get_u32(const unsigned char *p)
+{
+	return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+/* --binary: a batch of binary frames (docs/PROTOCOL.md): 'F', 1, u16 count,
+ * then per frame u32 sid, u32 seq, f32 f0, f32 dB, u16 n, n x u16. */
+static void on_link_binary(struct link *l, const unsigned char *m, size_t len, int64_t arrival,
+			   int64_t wire)
+{
+	if (len < 4 || m[0] != 'F' || m[1] != 1)
+		return;
+	size_t count = (size_t)m[2] | (size_t)m[3] << 8, at = 4;
+	for (size_t k = 0; k < count && at + 18 <= len; k++) {
+		uint32_t sid = get_u32(m + at), seq = get_u32(m + at + 4);
+		size_t n = (size_t)m[at + 16] | (size_t)m[at + 17] << 8;
+		at += 18 + 2 * n;
+		uint32_t slot = sid & SID_SLOT_MASK;
+		int i = slot < (uint32_t)opt.n ? l->by_slot[slot] : -1;
+		if (i >= 0 && g.s[i].sid == sid)
+			on_frame(&g.s[i], seq, (double)seq / FPS, arrival, wire);
+	}
 }
 
 static void on_link_receive(struct link *l, struct lws *wsi, const void *in, size_t len)
@@ -775,7 +805,7 @@ static void on_link_receive(struct link *l, struct lws *wsi, const void *in, siz
 	int64_t arrival = now_ns();
 	int fd = lws_get_socket_fd(wsi);
 	int64_t wire = fd >= 0 && fd < RX_TS_FDS ? rx_ts[fd] : 0;
-	if (lws_frame_is_binary(wsi))
+	if (lws_frame_is_binary(wsi) && !opt.binary)
 		return;
 	if (lws_is_first_fragment(wsi)) {
 		l->rx_len = 0;
@@ -789,7 +819,10 @@ static void on_link_receive(struct link *l, struct lws *wsi, const void *in, siz
 	}
 	if (lws_is_final_fragment(wsi) && !l->rx_overflow) {
 		l->rx[l->rx_len] = 0;
-		on_link_message(l->rx, l->rx_len, arrival, wire);
+		if (lws_frame_is_binary(wsi))
+			on_link_binary(l, (const unsigned char *)l->rx, l->rx_len, arrival, wire);
+		else
+			on_link_message(l->rx, l->rx_len, arrival, wire);
 	}
 }
 
@@ -936,7 +969,7 @@ static void connect_link(struct link *l)
 	i.context = g.ctx;
 	i.address = opt.host;
 	i.port = opt.port;
-	i.path = "/v1/mux";
+	i.path = opt.binary ? "/v1/mux?frames=binary" : "/v1/mux";
 	i.host = opt.host;
 	i.origin = opt.host;
 	i.ietf_version_or_minus_one = -1;
@@ -1472,6 +1505,7 @@ static const char usage[] =
 	"  --mux M              the sessions over M /v1/mux connections (session i on\n"
 	"                       connection i %% M), each joining its session at its\n"
 	"                       time of the stagger\n"
+	"  --binary             with --mux: frames in binary (/v1/mux?frames=binary)\n"
 	"  --sndbuf BYTES       SO_SNDBUF of each connection (default: the kernel's);\n"
 	"                       small values exercise short writes and full sockets\n"
 	"  --collect-ms MS      with libev: after each wake-up, wait MS ms and take\n"
@@ -1506,6 +1540,7 @@ static int parse_args(int argc, char **argv)
 		{"send", required_argument, NULL, 'S'},
 		{"sndbuf", required_argument, NULL, 'B'},
 		{"mux", required_argument, NULL, 'X'},
+		{"binary", no_argument, NULL, 'Y'},
 		{"collect-ms", required_argument, NULL, 'C'},
 		{"label", required_argument, NULL, 'L'},
 		{"dump", required_argument, NULL, 'D'},
@@ -1587,6 +1622,9 @@ static int parse_args(int argc, char **argv)
 		case 'X':
 			opt.mux = atoi(optarg);
 			break;
+		case 'Y':
+			opt.binary = true;
+			break;
 		case 'C':
 			opt.collect_ms = atof(optarg);
 			break;
@@ -1651,8 +1689,12 @@ int main(int argc, char **argv)
 	g.s = xcalloc((size_t)opt.n, sizeof *g.s);
 	if (opt.mux) {
 		g.links = xcalloc((size_t)opt.mux, sizeof *g.links);
-		for (int i = 0; i < opt.mux; i++)
+		for (int i = 0; i < opt.mux; i++) {
 			g.links[i].rx = xcalloc(LINK_RX_MAX + 1, 1);
+			g.links[i].by_slot = xcalloc((size_t)opt.n, sizeof(int));
+			for (int k = 0; k < opt.n; k++)
+				g.links[i].by_slot[k] = -1;
+		}
 		for (int i = 0; i < opt.n; i++)
 			g.s[i].link = &g.links[i % opt.mux];
 	}

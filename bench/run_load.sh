@@ -42,6 +42,7 @@
 #                     middle of the window (OUT/perf-N.data)
 #   --mux M           (passed to loadgen) the N sessions over M /v1/mux
 #                     connections instead of one socket each
+#   --binary          (passed to loadgen) with --mux: binary frames
 #   anything else starting with -- is passed to loadgen (--mode upfront,
 #   --duration 20, --warmup 5, --stagger 2, --utterance 25, --evlib ev, ...)
 set -eu
@@ -76,6 +77,7 @@ while [ $# -gt 0 ]; do
 	--nice) rt="nice -n $2"; shift 2 ;;
 	--group-nice) group_nice=$2; shift 2 ;;
 	--rt) rt="chrt -f 10"; shift ;;
+	--binary) lg_args="$lg_args --binary"; shift ;;
 	--*) lg_args="$lg_args $1 $2"; shift 2 ;;
 	*) ns="$ns $1"; shift ;;
 	esac

@@ -94,6 +94,7 @@ struct consumer {
  * and encoded once, and every consumer of the set sends the same text. */
 struct stream {
 	struct vm_retarget *set; /* NULL: the slot is free */
+	bool identity;           /* set is the model's visemes: the pipeline's text */
 	struct vm_retarget_state *state;
 	float *values;
 	char *text; /* this tick's frame message */
@@ -318,6 +319,7 @@ static int stream_add(struct vm_session *s, struct vm_retarget *set)
 	struct stream *st = &s->streams[free_slot];
 	int n = vm_retarget_count(set);
 	st->set = set;
+	st->identity = vm_retarget_identity(set);
 	st->cap = vm_encode_frame_max(n);
 	st->values = calloc((size_t)n, sizeof *st->values);
 	st->text = malloc(st->cap);
@@ -396,7 +398,7 @@ static void streams_frame(struct vm_session *s, uint64_t k, const char *msg, int
 		struct stream *st = &s->streams[i];
 		if (!st->set)
 			continue;
-		if (vm_retarget_identity(st->set))
+		if (st->identity)
 			continue; /* the pipeline's own text */
 		vm_retarget_apply(st->set, st->state, f->weights, st->values);
 		struct vm_frame_out g = *f;
@@ -483,7 +485,7 @@ static void produce(struct vm_session *s, uint64_t k)
 			continue;
 		int si = s->cons[i].stream;
 		const struct stream *st = si >= 0 ? &s->streams[si] : NULL;
-		bool own = st && st->set && !vm_retarget_identity(st->set);
+		bool own = st && st->set && !st->identity;
 		const char *text = own ? st->text : msg;
 		int n = own ? st->len : len;
 		if (n < 0)

@@ -246,6 +246,43 @@ def test_binary_frames_decode_to_json():
         arun(main(d))
 
 
+def test_flood_refused_not_held():
+    """A session that sends 15 s of audio at once (realtime) on a mux
+    connection is refused beyond its horizon with one too_early, and the
+    connection is never held back for it: another realtime session on it
+    equals render, its frames on time.  (Before, the whole connection was
+    paused until the flooder's audio had been analysed.)"""
+    async def main(d):
+        mx = await Mux.open(d)
+        await mx.join("flood")
+        await mx.join("calm")
+        sp = speech("rain")
+        await mx.send(dict(start_msg(16000, "realtime"), session="flood"))
+        await mx.wait(lambda: mx.of("flood", "ready"), what="flood's ready")
+        await mx.audio("flood", bytes(2 * 16000 * 15), chunk=32000)
+        await mx.wait(lambda: mx.of("flood", "error"), what="flood's too_early")
+        await produce(mx, "calm", sp, "realtime")
+        await mx.wait(lambda: mx.of("calm", "ended"), timeout=60, what="calm's ended")
+        errs = mx.of("flood", "error")
+        assert [e["code"] for e in errs] == ["too_early"], errs
+        assert not errs[0]["fatal"] and "samples refused" in errs[0]["message"], errs
+        refused = d.counter("visemed_audio_refused_samples_total")
+        # 15 s sent, 10 s of horizon and 8192 samples of buffer taken, less
+        # what the frames moved on meanwhile
+        assert 4.0 * 16000 <= refused <= 15 * 16000 - 10 * 16000 - 8192, refused
+        assert d.counter("visemed_producers_paused_total") == 0
+        assert not mx.of("calm", "error"), mx.of("calm", "error")
+        frames, want = mx.of("calm", "frame"), sp.render()
+        assert_same_frames(frames, want, "calm", daemon=d)
+        assert len(frames) >= len(want) - d.loss_ok() - 2, (len(frames), len(want))
+        note(f"flood: {refused:.0f} samples refused; calm: {len(frames)} frames equal to render")
+        await mx.send({"type": "end", "session": "flood"})
+        await mx.close()
+
+    with Daemon() as d:
+        arun(main(d))
+
+
 def test_ownership_across_mux_and_plain():
     """A session a mux connection started cannot be started by a plain
     connection (not_producer), which may still watch it."""
@@ -274,4 +311,4 @@ def test_ownership_across_mux_and_plain():
 if __name__ == "__main__":
     tap.run([test_sessions_equal_render, test_bad_input_stays_in_its_session,
              test_connection_errors, test_binary_frames_decode_to_json,
-             test_ownership_across_mux_and_plain])
+             test_flood_refused_not_held, test_ownership_across_mux_and_plain])

@@ -19,6 +19,15 @@
 /* Samples copied into the history between two rounds of analysis. */
 #define PIECE 1024
 
+/* A finished frame as kept: only what cannot be recomputed.  Its time is
+ * vm_analyser_frame_time_s() of its index and it is voiced when f0_hz > 0,
+ * so the ring holds 8 bytes a frame instead of vm_track_frame's 24 (10 s of
+ * history: 20 kB a session instead of 60). */
+struct kept_frame {
+	float f0_hz;
+	float intensity_db;
+};
+
 struct vm_analyser {
 	struct vm_analyser_config cfg;
 	double hop;        /* samples per frame (may be fractional) */
@@ -33,7 +42,7 @@ struct vm_analyser {
 	bool finished;
 
 	/* track of finished frames: ring of `cap` frames */
-	struct vm_track_frame *track;
+	struct kept_frame *track;
 	int64_t cap;
 	int64_t ready;     /* frames finished */
 
@@ -175,9 +184,7 @@ static int64_t centre_of(const struct vm_analyser *a, int64_t n)
 
 static void store_pitch(struct vm_analyser *a, const struct vm_pitch_result *r)
 {
-	struct vm_track_frame *t = &a->track[r->frame % a->cap];
-	t->f0_hz = r->f0_hz;
-	t->voiced = r->f0_hz > 0.0f;
+	a->track[r->frame % a->cap].f0_hz = r->f0_hz;
 	a->ready = r->frame + 1;
 }
 
@@ -197,11 +204,9 @@ static void advance(struct vm_analyser *a)
 		int64_t c = centre_of(a, a->next);
 		if (c + ih >= a->in.n || !vm_pitch_can_analyse(a->pitch, c))
 			break;
-		struct vm_track_frame *t = &a->track[a->next % a->cap];
-		t->time_s = vm_analyser_frame_time_s(a, (size_t)a->next);
+		struct kept_frame *t = &a->track[a->next % a->cap];
 		t->intensity_db = vm_intensity_frame(a->intensity, &a->in, c);
-		t->f0_hz = 0.0f;
-		t->voiced = false;
+		t->f0_hz = 0.0f; /* unvoiced unless the path finder says otherwise */
 		struct vm_pitch_result r;
 		if (vm_pitch_analyse(a->pitch, c, &r))
 			store_pitch(a, &r);
@@ -301,7 +306,13 @@ int vm_analyser_frame(const struct vm_analyser *a, size_t index, struct vm_track
 	int64_t i = (int64_t)index;
 	if (i >= a->ready || i < oldest_kept(a))
 		return -ERANGE;
-	*out = a->track[i % a->cap];
+	const struct kept_frame *t = &a->track[i % a->cap];
+	*out = (struct vm_track_frame){
+		.time_s = vm_analyser_frame_time_s(a, index),
+		.f0_hz = t->f0_hz,
+		.intensity_db = t->intensity_db,
+		.voiced = t->f0_hz > 0.0f,
+	};
 	return 0;
 }
 
@@ -334,10 +345,10 @@ void vm_analyser_interval(const struct vm_analyser *a, double t0_s, double t1_s,
 	double f0 = 0.0, energy = 0.0;
 	size_t nf = 0, nv = 0;
 	for (int64_t i = lo; i < hi; i++) {
-		const struct vm_track_frame *t = &a->track[i % a->cap];
+		const struct kept_frame *t = &a->track[i % a->cap];
 		nf++;
 		energy += t->intensity_db <= -300.0f ? 0.0 : pow(10.0, t->intensity_db / 10.0);
-		if (t->voiced) {
+		if (t->f0_hz > 0.0f) {
 			nv++;
 			f0 += t->f0_hz;
 		}

@@ -4,6 +4,7 @@
  * costs one multiply-add per term, plus the curve and the clamp. */
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -52,12 +53,17 @@ struct vm_retarget {
 	bool identity; /* the model's visemes, unchanged */
 	int n_visemes; /* of the model it was resolved against */
 	int n_targets;
-	struct target targets[VM_RETARGET_MAX_TARGETS];
 	int n_terms;
 	struct term *terms;
 	bool one_hot;
 	double min_hold_s;
+	/* parsed into room for VM_RETARGET_MAX_TARGETS, then cut to
+	 * n_targets: every session holds its own set, and a full one is
+	 * 12.6 kB where the default is 2.8 */
+	struct target targets[];
 };
+
+#define SET_SIZE(n) (offsetof(struct vm_retarget, targets) + (size_t)(n) * sizeof(struct target))
 
 struct vm_retarget_state {
 	const struct vm_retarget *r;
@@ -283,7 +289,7 @@ int vm_retarget_parse(const char *json, size_t len, const char *source, const st
 			goto fail;
 		}
 	}
-	r = calloc(1, sizeof *r);
+	r = calloc(1, SET_SIZE(VM_RETARGET_MAX_TARGETS));
 	if (!r) {
 		e = -ENOMEM;
 		goto fail;
@@ -342,7 +348,8 @@ int vm_retarget_parse(const char *json, size_t len, const char *source, const st
 	if (c.failed)
 		goto fail;
 	cJSON_Delete(root);
-	*out = r;
+	struct vm_retarget *cut = realloc(r, SET_SIZE(r->n_targets));
+	*out = cut ? cut : r; /* a failed shrink keeps the whole block */
 	return 0;
 fail:
 	snprintf(why, why_len, "output set %s: %s", source, inner);

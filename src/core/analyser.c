@@ -46,7 +46,6 @@ struct vm_analyser {
 	int64_t cap;
 	int64_t ready;     /* frames finished */
 
-	float zeros[PIECE];
 	struct vm_pitch_result *pending; /* lag + 1 */
 };
 
@@ -237,6 +236,9 @@ static void write_s16(struct vm_history *h, const int16_t *restrict x, size_t co
 	}
 }
 
+/* The silence vm_analyser_finish() pushes after the audio, shared by all. */
+static const float zeros[PIECE];
+
 static void push_piece(struct vm_analyser *a, const float *x, size_t n)
 {
 	vm_history_write(&a->in, x, n);
@@ -281,7 +283,7 @@ void vm_analyser_finish(struct vm_analyser *a)
 	double n = (double)a->samples / a->hop - 0.5;
 	a->limit = n > 0.0 ? (int64_t)ceil(n) : 0;
 	while (a->next < a->limit)
-		push_piece(a, a->zeros, PIECE);
+		push_piece(a, zeros, PIECE);
 	int k = vm_pitch_finish(a->pitch, a->pending);
 	for (int i = 0; i < k; i++)
 		store_pitch(a, &a->pending[i]);

@@ -26,6 +26,13 @@ struct kaiser {
 	double sum_w;
 };
 
+/* The copy of a window that wraps around the ring, shared by the analysers
+ * of one configuration and thread: they take turns with it (one frame is
+ * done before the next starts), as with pitch.c's scratch arrays. */
+struct scratch {
+	struct vm_shared shared; /* first: the cache's entry and key */
+	float x[];
+};
 
 struct vm_intensity {
 	int64_t half;   /* samples on each side of the centre */
@@ -33,7 +40,8 @@ struct vm_intensity {
 	const float *window; /* len (shared) */
 	double sum_w;
 	struct kaiser *k;
-	float *scratch; /* len, for a window that wraps around the ring */
+	struct scratch *s;
+	float *scratch; /* len, for a window that wraps around the ring (s) */
 };
 
 /* Modified Bessel function of the first kind, order 0, by its power series
@@ -86,6 +94,22 @@ static void kaiser_destroy(struct vm_shared *e)
 
 static struct vm_shared_cache kaisers = VM_SHARED_CACHE(kaiser_create, kaiser_destroy, 0);
 
+static struct vm_shared *scratch_create(double sample_rate_hz, double f0_min_hz, const void *arg)
+{
+	(void)sample_rate_hz;
+	(void)f0_min_hz;
+	const struct kaiser *k = arg;
+	struct scratch *s = calloc(1, sizeof *s + k->len * sizeof s->x[0]);
+	return s ? &s->shared : NULL;
+}
+
+static void scratch_destroy(struct vm_shared *e)
+{
+	free(e);
+}
+
+static struct vm_shared_cache scratches = VM_SHARED_CACHE(scratch_create, scratch_destroy, 1);
+
 struct vm_intensity *vm_intensity_new(double sample_rate_hz, double f0_min_hz)
 {
 	struct vm_intensity *in = calloc(1, sizeof *in);
@@ -100,11 +124,12 @@ struct vm_intensity *vm_intensity_new(double sample_rate_hz, double f0_min_hz)
 	in->len = in->k->len;
 	in->window = in->k->window;
 	in->sum_w = in->k->sum_w;
-	in->scratch = malloc(in->len * sizeof *in->scratch);
-	if (!in->scratch) {
+	in->s = (struct scratch *)vm_shared_get(&scratches, sample_rate_hz, f0_min_hz, in->k);
+	if (!in->s) {
 		vm_intensity_free(in);
 		return NULL;
 	}
+	in->scratch = in->s->x;
 	return in;
 }
 
@@ -112,8 +137,8 @@ void vm_intensity_free(struct vm_intensity *in)
 {
 	if (!in)
 		return;
+	vm_shared_put(&scratches, in->s ? &in->s->shared : NULL);
 	vm_shared_put(&kaisers, in->k ? &in->k->shared : NULL);
-	free(in->scratch);
 	free(in);
 }
 

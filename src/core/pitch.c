@@ -76,9 +76,11 @@ struct vm_pitch {
 	 * of j pi / SINC_HALF (tab) */
 	const double *taper_sign, *taper_c, *taper_s;
 
-	/* sliding maximum of frame peaks (monotonic deque) */
+	/* sliding maximum of frame peaks (monotonic deque); an entry keeps
+	 * the low 32 bits of its frame, enough for its age, which is at most
+	 * peak_frames (3.6 million at the limits): 8 bytes an entry, not 16 */
 	struct dq_entry {
-		int64_t idx;
+		uint32_t idx;
 		float val;
 	} *dq;
 	int64_t dq_mask, dq_head, dq_tail; /* capacity: a power of two > peak_frames */
@@ -538,9 +540,9 @@ static float global_peak(struct vm_pitch *p, int64_t frame, float peak)
 	const int64_t m = p->dq_mask;
 	while (p->dq_tail > p->dq_head && q[(p->dq_tail - 1) & m].val <= peak)
 		p->dq_tail--;
-	q[p->dq_tail & m] = (struct dq_entry){.idx = frame, .val = peak};
+	q[p->dq_tail & m] = (struct dq_entry){.idx = (uint32_t)frame, .val = peak};
 	p->dq_tail++;
-	while (q[p->dq_head & m].idx <= frame - p->peak_frames)
+	while ((uint32_t)((uint32_t)frame - q[p->dq_head & m].idx) >= (uint64_t)p->peak_frames)
 		p->dq_head++;
 	return q[p->dq_head & m].val;
 }

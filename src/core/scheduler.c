@@ -28,12 +28,15 @@
 #define EPS_S 1e-6
 #define MAX_EMOTION_CHANGES 32
 
+/* 48 bytes, not 64 with enum and int fields in the order they were: the
+ * queue holds max_events of them in every session. */
 struct event {
-	vm_phone phone;
-	enum vm_phone_class cls;
 	double start, end;
-	int nvis, vis[2];
 	double w[2];
+	int vis[2];
+	vm_phone phone;
+	uint8_t cls; /* enum vm_phone_class */
+	int8_t nvis;
 	bool w_final[2];
 };
 
@@ -268,13 +271,13 @@ int vm_scheduler_add(struct vm_scheduler *s, vm_phone phone, enum vm_phone_class
 	}
 	struct event e = {.phone = phone, .start = start_s, .end = end_s};
 	const struct vm_phone_info *info = vm_phone_get(phone);
-	e.cls = info ? info->cls : nearest;
+	e.cls = (uint8_t)(info ? info->cls : nearest);
 	if (!info) {
 		s->st.unknown++;
 		if (s->m->unknown == VM_UNKNOWN_REST)
 			e.cls = VM_PC_SILENCE;
 	}
-	e.nvis = vm_model_visemes_of(s->m, phone, nearest, e.vis);
+	e.nvis = (int8_t)vm_model_visemes_of(s->m, phone, nearest, e.vis);
 	memmove(&s->ev[k + 1], &s->ev[k], (s->n - k) * sizeof *s->ev);
 	s->ev[k] = e;
 	s->n++;

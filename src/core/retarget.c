@@ -348,8 +348,14 @@ int vm_retarget_parse(const char *json, size_t len, const char *source, const st
 	if (c.failed)
 		goto fail;
 	cJSON_Delete(root);
-	struct vm_retarget *cut = realloc(r, SET_SIZE(r->n_targets));
-	*out = cut ? cut : r; /* a failed shrink keeps the whole block */
+	/* a copy, not realloc(), which may keep the whole block in place */
+	struct vm_retarget *cut = malloc(SET_SIZE(r->n_targets));
+	if (cut) {
+		memcpy(cut, r, SET_SIZE(r->n_targets));
+		free(r);
+		r = cut;
+	}
+	*out = r; /* without memory for the copy, the whole block serves */
 	return 0;
 fail:
 	snprintf(why, why_len, "output set %s: %s", source, inner);

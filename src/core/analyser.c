@@ -121,7 +121,11 @@ int vm_analyser_new(const struct vm_analyser_config *config, struct vm_analyser 
 	int64_t after = vm_pitch_reach_after(a->pitch);
 	if (ih > after)
 		after = ih;
-	size_t cap = vm_pow2_ceil((size_t)(2 * (a->preroll + after) + 4 * PIECE + 4 * (int64_t)a->hop));
+	/* The oldest sample still read lies at most before + after behind
+	 * the newest (the next frame waits for its window's end), and a
+	 * round of analysis follows each PIECE written: that, with a piece
+	 * and two hops to spare. */
+	size_t cap = vm_pow2_ceil((size_t)(a->preroll + after + 2 * PIECE + 2 * (int64_t)a->hop));
 	a->in.buf = calloc(cap, sizeof(float));
 	a->in.mask = cap - 1;
 

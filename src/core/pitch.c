@@ -309,7 +309,11 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	while (p->nfft < p->N * 1.5)
 		p->nfft *= 2;
 
-	size_t dec_cap = vm_pow2_ceil((size_t)(4 * p->N + 4 * FEED_BLOCK));
+	/* The next frame waits for the end of the analyser's longest window
+	 * (intensity's, 6.4 / f0_min s: ~1.07 N), so its window starts at
+	 * most ~1.57 N behind the newest decimated sample, and a round of
+	 * analysis follows each piece of input (at most 4 FEED_BLOCKs). */
+	size_t dec_cap = vm_pow2_ceil((size_t)(2 * p->N + 4 * FEED_BLOCK));
 	p->dec.buf = xcalloc(dec_cap, sizeof(float), &failed);
 	p->dec.mask = dec_cap - 1;
 	size_t dq_cap = vm_pow2_ceil((size_t)p->peak_frames + 1);

@@ -133,10 +133,6 @@ struct vm_session {
 
 	uint8_t carry[4]; /* the producer's sample split across fragments */
 	size_t carry_len;
-	union {
-		int16_t s16[CONV_SAMPLES];
-		float f32[CONV_SAMPLES];
-	} conv; /* aligned copies of received samples */
 	uint8_t *pending;   /* PENDING_BYTES of samples as received */
 	size_t pending_len; /* bytes */
 	uint64_t analysed;  /* samples the pipeline has taken */
@@ -150,15 +146,14 @@ struct vm_session {
 	char timing_voice[64];
 
 	/* `speak`: the synthesis this utterance plays (NULL: none), a
-	 * phoneme it gave that the scheduler had no room for yet, and a copy
-	 * buffer for its audio */
+	 * phoneme it gave that the scheduler had no room for yet (its audio
+	 * is copied through speech_buf) */
 	struct vm_speech *speech;
 	bool speech_held;
 	struct {
 		char symbol[16];
 		double start_s, end_s;
 	} held;
-	int16_t speech_buf[CONV_SAMPLES];
 
 	int64_t now_ns; /* the time the call being handled was given, for the log */
 
@@ -1521,6 +1516,17 @@ void vm_session_text(struct vm_session *s, void *conn, const char *msg, size_t l
 	cJSON_Delete(o);
 }
 
+/* Scratch used within one call, so one per thread rather than 6 kB in every
+ * session: aligned copies of received samples, and `speak`'s audio on its
+ * way to the producer and the pipeline (the two are live at once). */
+static _Thread_local union {
+	int16_t s16[CONV_SAMPLES];
+	float f32[CONV_SAMPLES];
+} conv;
+#ifdef VM_HAVE_SPEECH
+static _Thread_local int16_t speech_buf[CONV_SAMPLES];
+#endif
+
 /* Runs the pipeline over samples in the utterance's encoding. */
 static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_samples)
 {
@@ -1531,14 +1537,14 @@ static void analyse_samples(struct vm_session *s, const uint8_t *p, size_t n_sam
 		if (s->enc == MULAW || s->enc == ALAW) {
 			const int16_t *law = law_table[s->enc == ALAW];
 			for (size_t i = 0; i < k; i++)
-				s->conv.s16[i] = law[p[i]];
-			vm_pipeline_push_s16(s->p, s->conv.s16, k);
+				conv.s16[i] = law[p[i]];
+			vm_pipeline_push_s16(s->p, conv.s16, k);
 		} else if (s->enc == S16LE) {
-			memcpy(s->conv.s16, p, k * width);
-			vm_pipeline_push_s16(s->p, s->conv.s16, k);
+			memcpy(conv.s16, p, k * width);
+			vm_pipeline_push_s16(s->p, conv.s16, k);
 		} else {
-			memcpy(s->conv.f32, p, k * width);
-			vm_pipeline_push_f32(s->p, s->conv.f32, k);
+			memcpy(conv.f32, p, k * width);
+			vm_pipeline_push_f32(s->p, conv.f32, k);
 		}
 		p += k * width;
 		n_samples -= k;
@@ -1654,16 +1660,16 @@ static void speak_feed(struct vm_session *s)
 		}
 		if (room > CONV_SAMPLES)
 			room = CONV_SAMPLES;
-		size_t k = room ? vm_speech_audio(s->speech, s->speech_buf, room) : 0;
+		size_t k = room ? vm_speech_audio(s->speech, speech_buf, room) : 0;
 		if (!k)
 			break;
 		if (s->cfg.ops->send_audio && s->producer)
-			s->cfg.ops->send_audio(s->producer, s->speech_buf, k * 2);
+			s->cfg.ops->send_audio(s->producer, speech_buf, k * 2);
 		if (!s->have_t0) {
 			s->have_t0 = true;
 			s->t0_ns = s->now_ns;
 		}
-		push_samples(s, (const uint8_t *)s->speech_buf, k);
+		push_samples(s, (const uint8_t *)speech_buf, k);
 	}
 	int err;
 	char why[200];

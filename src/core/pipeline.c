@@ -8,6 +8,7 @@
 #include "visemed/encode.h"
 #include "visemed/pipeline.h"
 #include "visemed/recognise.h"
+#include "table_cache.h"
 
 #define CHUNK 1024
 /* The longest lookahead a scheduler accepts (visemed/scheduler.h). */
@@ -27,6 +28,30 @@
  * some 15 phonemes a second, with room to spare. */
 #define HELD_MAX 512
 
+/* The copy of float input that push_f32 cleans, used within one call: one
+ * per thread, shared by its pipelines (as the analyser's scratch arrays),
+ * not 4 kB in each.  The cache's key is unused. */
+struct chunk {
+	struct vm_shared shared; /* first: the cache's entry and key */
+	float x[CHUNK];
+};
+
+static struct vm_shared *chunk_create(double sample_rate_hz, double f0_min_hz, const void *arg)
+{
+	(void)sample_rate_hz;
+	(void)f0_min_hz;
+	(void)arg;
+	struct chunk *c = calloc(1, sizeof *c);
+	return c ? &c->shared : NULL;
+}
+
+static void chunk_destroy(struct vm_shared *e)
+{
+	free(e);
+}
+
+static struct vm_shared_cache chunks = VM_SHARED_CACHE(chunk_create, chunk_destroy, 1);
+
 struct vm_pipeline {
 	struct vm_pipeline_config cfg;
 	struct vm_analyser *a;
@@ -35,7 +60,8 @@ struct vm_pipeline {
 	struct vm_frame_out frame;
 	char *text; /* the last frame, encoded */
 	size_t text_cap;
-	float chunk[CHUNK]; /* float input with non-finite samples zeroed */
+	struct chunk *scratch;
+	float *chunk; /* CHUNK of float input with non-finite samples zeroed (scratch) */
 	/* recognising: the recogniser, and its final phonemes until the
 	 * frames reach their known_s (a ring, oldest first) */
 	struct vm_recogniser *rec;
@@ -197,10 +223,13 @@ int vm_pipeline_new(const struct vm_pipeline_config *c, struct vm_pipeline **out
 		snprintf(why, why_len, "out of memory");
 		return -ENOMEM;
 	}
-	if ((r = size_buffers(p, c->model)) < 0) {
+	p->scratch = (struct chunk *)vm_shared_get(&chunks, 0.0, 0.0, NULL);
+	if (!p->scratch || (r = size_buffers(p, c->model)) < 0) {
+		r = -ENOMEM;
 		snprintf(why, why_len, "out of memory");
 		goto fail;
 	}
+	p->chunk = p->scratch->x;
 	if ((r = build(c, &p->a, &p->s, why, why_len)) < 0 ||
 	    (r = set_recogniser(p, c, why, why_len)) < 0)
 		goto fail;
@@ -226,6 +255,7 @@ void vm_pipeline_free(struct vm_pipeline *p)
 	free(p->held);
 	free(p->weights);
 	free(p->text);
+	vm_shared_put(&chunks, p->scratch ? &p->scratch->shared : NULL);
 	free(p);
 }
 

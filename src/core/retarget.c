@@ -59,7 +59,7 @@ struct vm_retarget {
 	double min_hold_s;
 	/* parsed into room for VM_RETARGET_MAX_TARGETS, then cut to
 	 * n_targets: every session holds its own set, and a full one is
-	 * 12.6 kB where the default is 2.8 */
+	 * 12.6 kB where the default one is 3.2 (massif) */
 	struct target targets[];
 };
 

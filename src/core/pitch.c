@@ -76,9 +76,11 @@ struct vm_pitch {
 	 * of j pi / SINC_HALF (tab) */
 	const double *taper_sign, *taper_c, *taper_s;
 
-	/* sliding maximum of frame peaks (monotonic deque) */
+	/* sliding maximum of frame peaks (monotonic deque); an entry keeps
+	 * the low 32 bits of its frame, enough for its age, which is at most
+	 * peak_frames (3.6 million at the limits): 8 bytes an entry, not 16 */
 	struct dq_entry {
-		int64_t idx;
+		uint32_t idx;
 		float val;
 	} *dq;
 	int64_t dq_mask, dq_head, dq_tail; /* capacity: a power of two > peak_frames */
@@ -307,7 +309,11 @@ struct vm_pitch *vm_pitch_new(const struct vm_analyser_config *c)
 	while (p->nfft < p->N * 1.5)
 		p->nfft *= 2;
 
-	size_t dec_cap = vm_pow2_ceil((size_t)(4 * p->N + 4 * FEED_BLOCK));
+	/* The next frame waits for the end of the analyser's longest window
+	 * (intensity's, 6.4 / f0_min s: ~1.07 N), so its window starts at
+	 * most ~1.57 N behind the newest decimated sample, and a round of
+	 * analysis follows each piece of input (at most 4 FEED_BLOCKs). */
+	size_t dec_cap = vm_pow2_ceil((size_t)(2 * p->N + 4 * FEED_BLOCK));
 	p->dec.buf = xcalloc(dec_cap, sizeof(float), &failed);
 	p->dec.mask = dec_cap - 1;
 	size_t dq_cap = vm_pow2_ceil((size_t)p->peak_frames + 1);
@@ -538,9 +544,9 @@ static float global_peak(struct vm_pitch *p, int64_t frame, float peak)
 	const int64_t m = p->dq_mask;
 	while (p->dq_tail > p->dq_head && q[(p->dq_tail - 1) & m].val <= peak)
 		p->dq_tail--;
-	q[p->dq_tail & m] = (struct dq_entry){.idx = frame, .val = peak};
+	q[p->dq_tail & m] = (struct dq_entry){.idx = (uint32_t)frame, .val = peak};
 	p->dq_tail++;
-	while (q[p->dq_head & m].idx <= frame - p->peak_frames)
+	while ((uint32_t)((uint32_t)frame - q[p->dq_head & m].idx) >= (uint64_t)p->peak_frames)
 		p->dq_head++;
 	return q[p->dq_head & m].val;
 }

@@ -118,6 +118,9 @@ struct server {
 	struct vm_session *capture_session;
 	struct conn *conns;
 	int64_t tick_next_ns, tick_period_ns; /* the clock's next nominal tick */
+	uint64_t tick_expirations;            /* periods come and not yet ticked */
+	bool tick_deferred;                   /* a late tick waits for tick_sul */
+	lws_sorted_usec_list_t tick_sul;
 	size_t analyse_from;      /* first session of the next tick's ingest */
 	int64_t next_stall_check_ns;
 	int64_t next_expiry_check_ns;
@@ -1349,9 +1352,10 @@ static void analyse_received(int64_t t0)
 	}
 }
 
-static void on_tick(uint64_t expirations, void *arg)
+static void tick(void)
 {
-	(void)arg;
+	uint64_t expirations = srv.tick_expirations;
+	srv.tick_expirations = 0;
 	int64_t t0 = now_ns();
 	/* Frame deadlines are compared with the nominal time of this tick, not
 	 * with when the loop got round to the timer: each frame then leaves at
@@ -1383,6 +1387,32 @@ static void on_tick(uint64_t expirations, void *arg)
 	bool gone = srv.conns == NULL && (!srv.draining || !srv.http_open);
 	if (srv.stopping && (gone || t0 > srv.stop_deadline_ns))
 		stop_loop();
+}
+
+static void deferred_tick(lws_sorted_usec_list_t *sul)
+{
+	(void)sul;
+	srv.tick_deferred = false;
+	tick();
+}
+
+/* A tick a period or more late (the daemon did not run: a busy machine, a
+ * stop) waits for one pass of the event loop, whose input callbacks come
+ * first: the audio that reached the sockets meanwhile is read before the
+ * frames that need it are made (else they would be made without it and
+ * differ from render; visemed_frames_early_total counts such frames). */
+static void on_tick(uint64_t expirations, void *arg)
+{
+	(void)arg;
+	srv.tick_expirations += expirations;
+	if (srv.tick_deferred)
+		return; /* deferred_tick() makes them all */
+	if (expirations > 1) {
+		srv.tick_deferred = true;
+		lws_sul_schedule(vm_loop_context(srv.loop), 0, &srv.tick_sul, deferred_tick, 1);
+		return;
+	}
+	tick();
 }
 
 static void begin_shutdown(void)
@@ -1844,6 +1874,7 @@ int vm_server_run(const struct vm_server_config *cfg, const char *config_path,
 out:
 	for (size_t i = 0; i < srv.n_sinks; i++) /* before the context their connections use */
 		vm_sink_free(srv.sinks[i]);
+	lws_sul_cancel(&srv.tick_sul);
 	vm_loop_free(srv.loop); /* the context with it */
 	vm_clock_free(srv.clock);
 	vm_signals_free(srv.signals);

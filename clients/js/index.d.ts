@@ -11,9 +11,18 @@ export interface SessionUrlOptions {
 
 export function sessionUrl(base: string, session: string, opts?: SessionUrlOptions): string;
 
+/** The WebSocket URL of /v1/mux; binary: frames in the binary layout. */
+export function muxUrl(base: string, opts?: { token?: string; binary?: boolean }): string;
+
 export interface Ready {
   type: "ready";
   session: string;
+  /** on /v1/mux: the session's number (binary audio and frames carry it) */
+  sid?: number;
+  /** on /v1/mux?frames=binary: "binary", and w = weight_offset + q * weight_scale */
+  frames?: "binary";
+  weight_offset?: number;
+  weight_scale?: number;
   names: string[];
   fps: number;
   lookahead_ms: number;
@@ -25,6 +34,8 @@ export interface Ready {
 
 export interface Frame {
   type: "frame";
+  /** on /v1/mux: the frame's session */
+  session?: string;
   seq: number;
   /** media time, seconds: seq / fps */
   t: number;
@@ -36,6 +47,7 @@ export interface Frame {
 
 export interface Ended {
   type: "ended";
+  session?: string;
   frames: number;
   duration_s: number;
   reason: string;
@@ -43,6 +55,8 @@ export interface Ended {
 
 export interface ErrorMessage {
   type: "error";
+  /** on /v1/mux: the session it concerns (absent: the connection) */
+  session?: string;
   code: string;
   message: string;
   fatal: boolean;
@@ -56,7 +70,7 @@ export class VisemedError extends Error {
 
 export interface StartOptions {
   sample_rate?: number;
-  encoding?: "s16le" | "f32le";
+  encoding?: "s16le" | "f32le" | "mulaw" | "alaw";
   channels?: 1;
   voice?: string;
   emotion?: string;
@@ -128,6 +142,110 @@ export class VisemedClient {
   setOutput(output: string | null): void;
   speak(text: string, opts?: object): void;
   end(): void;
+  close(code?: number, reason?: string): void;
+}
+
+export interface Joined {
+  type: "joined";
+  session: string;
+  sid: number;
+}
+
+export interface Left {
+  type: "left";
+  session: string;
+}
+
+/** A record of a binary frames message (docs/PROTOCOL.md, "Binary frames"). */
+export interface BinaryFrameRecord {
+  sid: number;
+  seq: number;
+  f0_hz: number;
+  intensity_db: number;
+  /** the weights as u16: w = weight_offset + q * weight_scale */
+  q: number[];
+}
+
+export function decodeBinaryFrames(data: ArrayBuffer | ArrayBufferView): BinaryFrameRecord[];
+
+export interface MuxSessionEvents {
+  joined: Joined;
+  ready: Ready;
+  /** JSON or binary, the same shape (binary: weights within 1.53e-5, f0 and intensity as f32) */
+  frame: Frame;
+  ended: Ended;
+  error: ErrorMessage;
+  /** the left message, the fatal error that made it leave, or null: the connection closed for good */
+  left: Left | ErrorMessage | null;
+  message: { type: string; session: string; [key: string]: unknown };
+}
+
+/** One session of a VisemedMux (VisemedMux.join makes it). */
+export class MuxSession {
+  readonly mux: VisemedMux;
+  readonly session: string;
+  /** its output set on this connection (a reconnection joins with it) */
+  output: string | null | undefined;
+  /** how far sendAudio lets audio go ahead of the last frame (default the mux's 9000); null: no pacing */
+  audioWindowMs: number | null;
+  sid: number | null;
+  joined: Joined | null;
+  ready: Ready | null;
+  names: string[];
+  fps: number;
+  /** frames missing between consecutive seq since the last ready */
+  gaps: number;
+  /** no longer on the connection (left, a fatal error, closed for good) */
+  left: boolean;
+  on<K extends keyof MuxSessionEvents>(name: K, fn: (value: MuxSessionEvents[K]) => void): () => void;
+  send(message: object): void;
+  start(opts?: StartOptions): Promise<Ready>;
+  /** resolves once all is sent, no more than audioWindowMs ahead of the frames received */
+  sendAudio(pcm: ArrayBuffer | ArrayBufferView): Promise<void>;
+  sendPhonemes(items: Phoneme[], alphabet?: Alphabet): void;
+  emotion(emotion: string, at?: number): void;
+  setOutput(output: string | null): void;
+  speak(text: string, opts?: object): void;
+  end(): void;
+  leave(): Promise<Left | null>;
+}
+
+export interface MuxOptions {
+  /** a token with the watch or produce role (sent as ?access_token=) */
+  token?: string;
+  /** frames in the binary layout (?frames=binary), decoded to the same Frame */
+  binary?: boolean;
+  /** reconnect when the connection drops and join the sessions again (default true) */
+  reconnect?: boolean;
+  minDelayMs?: number;
+  maxDelayMs?: number;
+  /** media time a session's audio may go ahead of its last frame (default 9000; the daemon refuses beyond 10 s) */
+  audioWindowMs?: number | null;
+  WebSocket?: new (url: string) => WebSocketLike;
+}
+
+export interface MuxEvents {
+  open: { reconnected: boolean };
+  close: { code: number; reason: string; willReconnect: boolean };
+  reconnecting: { attempt: number; delayMs: number };
+  /** an error that names no session of this connection */
+  error: ErrorMessage;
+  message: { type: string; [key: string]: unknown };
+}
+
+export class VisemedMux {
+  constructor(base: string, opts?: MuxOptions);
+  readonly url: string;
+  readonly connected: boolean;
+  /** the sessions joined (or joining) by id */
+  readonly sessions: Map<string, MuxSession>;
+  on<K extends keyof MuxEvents>(name: K, fn: (value: MuxEvents[K]) => void): () => void;
+  connect(): Promise<VisemedMux>;
+  send(message: object): void;
+  join(
+    session: string,
+    opts?: { output?: string; on?: { [K in keyof MuxSessionEvents]?: (value: MuxSessionEvents[K]) => void } },
+  ): Promise<MuxSession>;
   close(code?: number, reason?: string): void;
 }
 

@@ -1,7 +1,10 @@
 // clients/js/visemed.js against the real daemon on loopback (node --test):
 // frames in order and equal to `visemed render` of the same speech, the
-// playback buffer, and reconnection across a daemon restart.  VISEMED is
-// the program (tests/meson.build sets it).
+// playback buffer, and reconnection across a daemon restart; VisemedMux
+// (/v1/mux): sessions on one connection equal their own render in JSON
+// and binary frames, errors stay in their session, sendAudio paces 20 s of
+// audio given at once, leave and join again, reconnection that joins the
+// sessions again.  VISEMED is the program (tests/meson.build sets it).
 import { test, after } from "node:test";
 import assert from "node:assert/strict";
 import { spawn, execFileSync } from "node:child_process";
@@ -10,7 +13,16 @@ import os from "node:os";
 import path from "node:path";
 import http from "node:http";
 
-import { PlaybackBuffer, VisemedClient, decodeWav, sessionUrl } from "../../clients/js/visemed.js";
+import {
+  PlaybackBuffer,
+  VisemedClient,
+  VisemedError,
+  VisemedMux,
+  decodeBinaryFrames,
+  decodeWav,
+  muxUrl,
+  sessionUrl,
+} from "../../clients/js/visemed.js";
 import { NodeWebSocket } from "./ws.mjs";
 
 const VISEMED = process.env.VISEMED;
@@ -78,21 +90,25 @@ async function metric(d, name) {
   return line ? Number(line.split(" ")[1]) : 0;
 }
 
-// speech from visemed say, and what render makes of it
-const speech = (() => {
-  const dir = path.join(TMP, "say");
-  execFileSync(VISEMED, ["say", "Bob may pop the bubble, mum bought a map.", "-o", dir]);
-  const wav = path.join(dir, "speech.wav");
-  const jsonl = path.join(dir, "phonemes.jsonl");
-  const items = fs.readFileSync(jsonl, "utf8").split("\n").filter(Boolean).map((l) => JSON.parse(l));
+function render(wav, jsonl) {
   const out = execFileSync(VISEMED, ["render", wav, jsonl, "--alphabet", "espeak", "--format", "json"], {
     encoding: "utf8",
     maxBuffer: 1 << 26,
   });
-  const frames = out.split("\n").filter(Boolean).map((l) => JSON.parse(l)).filter((m) => m.type === "frame");
+  return out.split("\n").filter(Boolean).map((l) => JSON.parse(l)).filter((m) => m.type === "frame");
+}
+
+// speech from visemed say, and what render makes of it
+function say(name, text) {
+  const dir = path.join(TMP, "say-" + name);
+  execFileSync(VISEMED, ["say", text, "-o", dir]);
+  const wav = path.join(dir, "speech.wav");
+  const jsonl = path.join(dir, "phonemes.jsonl");
+  const items = fs.readFileSync(jsonl, "utf8").split("\n").filter(Boolean).map((l) => JSON.parse(l));
   const bytes = fs.readFileSync(wav);
-  return { wav: decodeWav(bytes), bytes, items, frames };
-})();
+  return { wav: decodeWav(bytes), bytes, items, frames: render(wav, jsonl), path: wav, jsonl };
+}
+const speech = say("bob", "Bob may pop the bubble, mum bought a map.");
 
 function pcm16(samples) {
   const out = new Int16Array(samples.length);
@@ -254,4 +270,252 @@ test("the daemon serves the page and this client", async () => {
   assert.equal(list.sessions[0].started, false);
   watcher.close();
   await stopDaemon(d);
+});
+
+// ---- VisemedMux (/v1/mux) ----
+
+const fox = say("fox", "The quick brown fox jumps over the lazy dog.");
+
+// Frames equal render's of the same seq: t, weights within tol, f0 and
+// intensity within ftol (binary frames carry them as f32).
+function assertSameFrames(frames, want, what, { tol = 1e-6, ftol = 1e-6 } = {}) {
+  const bySeq = new Map(want.map((f) => [f.seq, f]));
+  let worst = 0;
+  for (const f of frames) {
+    const w = bySeq.get(f.seq);
+    assert.ok(w, `${what}: frame ${f.seq} is not one of render's ${want.length}`);
+    assert.equal(f.type, "frame");
+    assert.ok(Math.abs(f.t - w.t) <= 1e-6, `${what}: frame ${f.seq} t ${f.t} != ${w.t}`);
+    assert.equal(f.w.length, w.w.length);
+    f.w.forEach((x, i) => {
+      worst = Math.max(worst, Math.abs(x - w.w[i]));
+      assert.ok(Math.abs(x - w.w[i]) <= tol, `${what}: frame ${f.seq} weight ${i}: ${x} != ${w.w[i]}`);
+    });
+    assert.ok(Math.abs(f.f0_hz - w.f0_hz) <= ftol && Math.abs(f.intensity_db - w.intensity_db) <= ftol, `${what}: frame ${f.seq} f0/intensity`);
+  }
+  return worst;
+}
+
+// One utterance of sp on a MuxSession: start, phonemes, the audio at once, end; resolves with [ready, ended].
+async function voice(s, sp, pacing) {
+  const ended = waitFor(s, "ended", () => true, 60000);
+  const ready = await s.start({ sample_rate: sp.wav.sampleRate, encoding: "s16le", pacing });
+  s.sendPhonemes(sp.items, "espeak");
+  await s.sendAudio(pcm16(sp.wav.samples));
+  s.end();
+  return [ready, await ended];
+}
+
+test("muxUrl and decodeBinaryFrames (the example of docs/PROTOCOL.md)", () => {
+  assert.equal(muxUrl("http://h:1/page"), "ws://h:1/v1/mux");
+  assert.equal(muxUrl("wss://h:1", { binary: true, token: "t" }), "wss://h:1/v1/mux?frames=binary&access_token=t");
+  const hex = "46010100 00001000 07000000 0000f142 00808242 0300 0080 ffff ffbf".replace(/ /g, "");
+  const bytes = new Uint8Array(hex.match(/../g).map((x) => parseInt(x, 16)));
+  const [r] = decodeBinaryFrames(bytes);
+  assert.deepEqual([r.sid, r.seq, r.f0_hz, r.intensity_db], [1048576, 7, 120.5, 65.25]);
+  assert.deepEqual(r.q.map((q) => Math.round((-1 + (q * 2) / 65535) * 1e4) / 1e4), [0, 1, 0.5]);
+  assert.throws(() => decodeBinaryFrames(bytes.subarray(0, bytes.length - 1)), RangeError);
+  assert.throws(() => decodeBinaryFrames(new Uint8Array([0x46, 2, 0, 0])), RangeError);
+});
+
+test("VisemedMux: sessions on one connection equal their own render, JSON and binary frames", async () => {
+  const d = await startDaemon();
+  const plan = [
+    ["mx-bob", speech, "asap"],
+    ["mx-fox", fox, "realtime"],
+    ["mx-bob2", speech, "realtime"],
+  ];
+  for (const binary of [false, true]) {
+    const mux = new VisemedMux(`ws://127.0.0.1:${d.port}`, { binary, WebSocket: WS, reconnect: false });
+    const connErrors = [];
+    mux.on("error", (e) => connErrors.push(e));
+    await mux.connect();
+    const got = {};
+    const handles = [];
+    for (const [id] of plan) {
+      got[id] = { frames: [], errors: [] };
+      const h = await mux.join(id, { on: { frame: (f) => got[id].frames.push(f), error: (e) => got[id].errors.push(e) } });
+      assert.equal(h.sid, h.joined.sid);
+      assert.equal(mux.sessions.get(id), h);
+      handles.push(h);
+    }
+    assert.equal(new Set(handles.map((h) => h.sid)).size, plan.length);
+    const done = await Promise.all(handles.map((h, i) => voice(h, plan[i][1], plan[i][2])));
+    const skipped = await metric(d, "visemed_frames_skipped_total");
+    const late = await metric(d, "visemed_ticks_late_total");
+    plan.forEach(([id, sp, pacing], i) => {
+      const [ready, ended] = done[i];
+      const { frames, errors } = got[id];
+      const what = `${id} (${pacing}, ${binary ? "binary" : "json"})`;
+      assert.deepEqual(errors, [], what);
+      assert.equal(ready.sid, handles[i].sid);
+      assert.equal(ended.reason, "end");
+      assert.ok(frames.every((f) => f.session === id), what);
+      if (binary) assert.equal(ready.frames, "binary");
+      const worst = assertSameFrames(frames, sp.frames, what, binary ? { tol: 1.6e-5, ftol: 1e-3 } : {});
+      for (let k = 1; k < frames.length; k++) assert.ok(frames[k].seq > frames[k - 1].seq, `${what}: seq not rising`);
+      if (pacing === "asap") assert.deepEqual(frames.map((f) => f.seq), sp.frames.map((f) => f.seq), what);
+      else assert.ok(frames.length >= sp.frames.length - skipped - late - 2, `${what}: ${frames.length} of ${sp.frames.length}`);
+      console.log(`${what}: ${frames.length} of ${sp.frames.length} frames equal to render${binary ? `, largest weight difference ${worst.toExponential(2)}` : ""}`);
+    });
+    assert.deepEqual(connErrors, []);
+    mux.close();
+  }
+  await stopDaemon(d);
+});
+
+test("VisemedMux: a session's errors reach its own handle only", async () => {
+  const d = await startDaemon();
+  const mux = new VisemedMux(`ws://127.0.0.1:${d.port}`, { WebSocket: WS, reconnect: false });
+  const connErrors = [];
+  mux.on("error", (e) => connErrors.push(e));
+  await mux.connect();
+  const goodErrors = [];
+  const badErrors = [];
+  const frames = [];
+  const good = await mux.join("good", { on: { error: (e) => goodErrors.push(e), frame: (f) => frames.push(f) } });
+  const bad = await mux.join("bad", { on: { error: (e) => badErrors.push(e) } });
+  await assert.rejects(bad.start({ sample_rate: -5 }), (e) => e instanceof VisemedError && e.code === badErrors[0].code);
+  await bad.start({ sample_rate: 16000, pacing: "asap" });
+  bad.sendPhonemes([{ p: "a", start: 5, end: 1 }], "espeak");
+  await bad.sendAudio(new Uint8Array([1, 2, 3]));
+  mux.send({ type: "end", session: "never-joined" });
+  const [, ended] = await voice(good, speech, "asap");
+  const badEnded = waitFor(bad, "ended");
+  bad.end();
+  await badEnded;
+  const codes = badErrors.map((e) => e.code);
+  assert.ok(codes.includes("bad_time") && codes.includes("odd_length"), codes.join());
+  assert.ok(badErrors.every((e) => e.session === "bad"));
+  assert.deepEqual(goodErrors, []);
+  assert.deepEqual(connErrors.map((e) => e.session), ["never-joined"]);
+  assertSameFrames(frames, speech.frames, "good");
+  assert.equal(frames.length, speech.frames.length);
+  assert.equal(ended.frames, speech.frames.length);
+  console.log(`bad's errors: ${codes.join(", ")}; the connection's: ${connErrors.map((e) => e.code).join(", ")}`);
+  mux.close();
+  await stopDaemon(d);
+});
+
+function writeWav(file, rate, pcm) {
+  const data = Buffer.from(pcm.buffer, pcm.byteOffset, pcm.byteLength);
+  const h = Buffer.alloc(44);
+  h.write("RIFF", 0);
+  h.writeUInt32LE(36 + data.length, 4);
+  h.write("WAVEfmt ", 8);
+  h.writeUInt32LE(16, 16);
+  h.writeUInt16LE(1, 20); // PCM
+  h.writeUInt16LE(1, 22); // mono
+  h.writeUInt32LE(rate, 24);
+  h.writeUInt32LE(rate * 2, 28);
+  h.writeUInt16LE(2, 32);
+  h.writeUInt16LE(16, 34);
+  h.write("data", 36);
+  h.writeUInt32LE(data.length, 40);
+  fs.writeFileSync(file, Buffer.concat([h, data]));
+}
+
+test("VisemedMux: 20 s of audio given to sendAudio at once arrives whole, paced by the frames", async () => {
+  // the fox's speech, then silence, to 20 s; and render of that file
+  const rate = fox.wav.sampleRate;
+  const pcm = new Int16Array(20 * rate);
+  pcm.set(pcm16(fox.wav.samples).subarray(0, pcm.length));
+  const wav = path.join(TMP, "paced-20s.wav");
+  writeWav(wav, rate, pcm);
+  const want = render(wav, fox.jsonl);
+  const d = await startDaemon();
+  const mux = new VisemedMux(`ws://127.0.0.1:${d.port}`, { WebSocket: WS, reconnect: false });
+  await mux.connect();
+  const pacedErrors = [];
+  const floodErrors = [];
+  const frames = [];
+  let ahead = 0;
+  const paced = await mux.join("paced", { on: { error: (e) => pacedErrors.push(e) } });
+  paced.on("frame", (f) => {
+    frames.push(f);
+    ahead = Math.max(ahead, paced.sent / rate - f.t);
+  });
+  // the same audio unpaced on another session of the connection: refused beyond 10 s
+  const flood = await mux.join("flood", { on: { error: (e) => floodErrors.push(e) } });
+  flood.audioWindowMs = null;
+  await flood.start({ sample_rate: rate, pacing: "realtime" });
+  await flood.sendAudio(pcm);
+  await paced.start({ sample_rate: rate, pacing: "realtime" });
+  paced.sendPhonemes(fox.items, "espeak");
+  const t0 = performance.now();
+  await paced.sendAudio(pcm);
+  const sentS = (performance.now() - t0) / 1000;
+  const ended = waitFor(paced, "ended", () => true, 60000);
+  const floodEnded = waitFor(flood, "ended", () => true, 60000);
+  paced.end();
+  flood.end();
+  const e = await ended;
+  await floodEnded;
+  assert.deepEqual(pacedErrors, []);
+  assert.equal(e.reason, "end");
+  assert.ok(Math.abs(e.duration_s - 20) < 1e-6, `ended after ${e.duration_s} s`);
+  assert.deepEqual(floodErrors.map((x) => x.code), ["too_early"]);
+  assert.ok(ahead <= 9 + 1e-6, `audio went ${ahead} s ahead of a frame`);
+  const refused = await metric(d, "visemed_audio_refused_samples_total");
+  assert.ok(refused > 0 && refused <= 10 * rate, `refused ${refused}`);
+  const skipped = await metric(d, "visemed_frames_skipped_total");
+  const late = await metric(d, "visemed_ticks_late_total");
+  assertSameFrames(frames, want, "paced");
+  assert.ok(frames.length >= want.length - skipped - late - 2, `${frames.length} of ${want.length}`);
+  console.log(`paced: 20 s sent in ${sentS.toFixed(1)} s, at most ${ahead.toFixed(2)} s ahead of a frame, ${frames.length} of ${want.length} frames equal to render; unpaced: ${refused} samples refused`);
+  mux.close();
+  await stopDaemon(d);
+});
+
+test("VisemedMux: leave, and join again", async () => {
+  const d = await startDaemon();
+  const mux = new VisemedMux(`ws://127.0.0.1:${d.port}`, { binary: true, WebSocket: WS, reconnect: false });
+  await mux.connect();
+  const lefts = [];
+  const h = await mux.join("again", { on: { left: (m) => lefts.push(m) } });
+  await assert.rejects(mux.join("again"), /already on this connection/);
+  await assert.rejects(mux.join("no/slash"), RangeError);
+  const first = h.sid;
+  const left = await h.leave();
+  assert.equal(left.type, "left");
+  assert.ok(h.left);
+  assert.deepEqual(lefts, [left]);
+  assert.ok(!mux.sessions.has("again"));
+  assert.throws(() => h.end(), /no longer on this connection/);
+  const frames = [];
+  const h2 = await mux.join("again", { on: { frame: (f) => frames.push(f) } });
+  assert.notEqual(h2.sid, first);
+  const [, ended] = await voice(h2, speech, "asap");
+  assertSameFrames(frames, speech.frames, "joined again", { tol: 1.6e-5, ftol: 1e-3 });
+  assert.equal(frames.length, speech.frames.length);
+  assert.equal(ended.frames, speech.frames.length);
+  console.log(`sid ${first} left, joined again as ${h2.sid}: ${frames.length} frames`);
+  mux.close();
+  await stopDaemon(d);
+});
+
+test("VisemedMux reconnects after the daemon restarts and joins its sessions again", async () => {
+  const d1 = await startDaemon();
+  const port = d1.port;
+  const mux = new VisemedMux(`ws://127.0.0.1:${port}`, { WebSocket: WS, minDelayMs: 100, maxDelayMs: 400 });
+  await mux.connect();
+  const frames = [];
+  const joined = [];
+  const h = await mux.join("npc-again", { on: { frame: (f) => frames.push(f), joined: (m) => joined.push(m) } });
+  const lost = waitFor(mux, "close");
+  await stopDaemon(d1);
+  assert.equal((await lost).willReconnect, true);
+  assert.ok(!h.left, "a session is kept while the connection comes back");
+  const reopened = waitFor(mux, "open");
+  const rejoined = waitFor(h, "joined");
+  await waitFor(mux, "reconnecting");
+  const d2 = await startDaemon(port);
+  assert.equal((await reopened).reconnected, true);
+  await rejoined;
+  assert.equal(joined.length, 2);
+  await voice(h, speech, "asap");
+  assertSameFrames(frames, speech.frames, "after reconnecting");
+  assert.equal(frames.length, speech.frames.length);
+  mux.close();
+  await stopDaemon(d2);
 });

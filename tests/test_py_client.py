@@ -321,8 +321,49 @@ def test_mux_token_sessions():
         arun(main(d))
 
 
+def test_mux_reconnects_and_joins_again():
+    """reconnect=True: the daemon restarts on the same port, the connection
+    comes back (on_open(True)), its session is joined again (a new
+    joined) and an utterance after it equals render."""
+    async def wait_for(pred, what, timeout=30):
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        while not pred():
+            assert loop.time() - t0 < timeout, f"timed out waiting for {what}"
+            await asyncio.sleep(0.02)
+
+    async def main(d1):
+        port = d1.port
+        opens, closes, frames, joined = [], [], [], []
+        mux = VisemedMux(f"ws://127.0.0.1:{port}", reconnect=True, min_delay_s=0.1,
+                         max_delay_s=0.4)
+        mux.on_open = opens.append
+        mux.on_close = lambda code, again: closes.append(again)
+        await mux.connect()
+        h = await mux.join("npc-again", on_frame=frames.append, on_joined=joined.append)
+        assert await asyncio.to_thread(d1.stop) == 0
+        await wait_for(lambda: closes, "on_close")
+        assert closes == [True] and not h.left, (closes, h)
+        d2 = await asyncio.to_thread(Daemon, args=("--port", str(port)))
+        with d2:
+            await wait_for(lambda: len(joined) == 2, "joined again")
+            assert opens == [False, True], opens
+            sp = speech("bob")
+            await voice(h, sp, "asap")
+            assert_same_frames(frames, sp.render(), "after reconnecting", daemon=d2)
+            assert len(frames) == len(sp.render())
+            await mux.close()
+        note(f"joined as sid {joined[0]['sid']}, again as {joined[1]['sid']}")
+
+    d1 = Daemon()
+    try:
+        arun(main(d1))
+    finally:
+        d1.stop()
+
+
 if __name__ == "__main__":
     tap.run([test_example_prints_render_frames, test_bad_session_id, test_decode_binary_frames,
              test_mux_sessions_equal_render, test_mux_errors_stay_in_their_session,
              test_mux_send_audio_paces_itself, test_mux_leave_and_join_again,
-             test_mux_token_sessions])
+             test_mux_token_sessions, test_mux_reconnects_and_joins_again])

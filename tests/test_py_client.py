@@ -321,6 +321,32 @@ def test_mux_token_sessions():
         arun(main(d))
 
 
+def test_mux_join_refused_after_joined():
+    """A session at max_clients_per_session: the daemon says joined, then
+    too_many_clients (fatal for that session): join raises it, on_left
+    and on_error had it, and the connection goes on with another session."""
+    async def main(d):
+        base = f"ws://127.0.0.1:{d.port}"
+        async with VisemedMux(base) as a, VisemedMux(base) as b:
+            await a.join("full")
+            lefts, errs = [], []
+            try:
+                await b.join("full", on_left=lefts.append, on_error=errs.append)
+                raise AssertionError("joined a full session")
+            except VisemedError as e:
+                assert e.code == "too_many_clients" and e.fatal, e
+            assert [m["code"] for m in lefts] == [m["code"] for m in errs] == ["too_many_clients"]
+            assert "full" not in b.sessions
+            frames = []
+            h = await b.join("other", on_frame=frames.append)
+            sp = speech("sea")
+            await voice(h, sp, "asap")
+            assert len(frames) == len(sp.render())
+
+    with Daemon({"limits": {"max_clients_per_session": 1}}) as d:
+        arun(main(d))
+
+
 def test_mux_reconnects_and_joins_again():
     """reconnect=True: the daemon restarts on the same port, the connection
     comes back (on_open(True)), its session is joined again (a new
@@ -366,4 +392,5 @@ if __name__ == "__main__":
     tap.run([test_example_prints_render_frames, test_bad_session_id, test_decode_binary_frames,
              test_mux_sessions_equal_render, test_mux_errors_stay_in_their_session,
              test_mux_send_audio_paces_itself, test_mux_leave_and_join_again,
-             test_mux_token_sessions, test_mux_reconnects_and_joins_again])
+             test_mux_token_sessions, test_mux_join_refused_after_joined,
+             test_mux_reconnects_and_joins_again])

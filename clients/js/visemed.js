@@ -712,8 +712,8 @@ export class VisemedMux extends Emitter {
       this.ws = null;
       const willReconnect = this.opts.reconnect && !this.closedByUser && !this.permanent && this.opened > 0;
       for (const s of [...this.sessions.values()]) {
-        if (willReconnect) s.closed();
-        else s.gone(null);
+        if (willReconnect && !s.leaving) s.closed();
+        else s.gone(null); // closed for good, or it was leaving
       }
       this.bySid.clear();
       this.emit("close", { code: ev.code, reason: ev.reason, willReconnect });

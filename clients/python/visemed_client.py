@@ -575,10 +575,10 @@ class VisemedMux:
                 pass
             again = self.reconnect and not self._closing and not self._permanent
             for s in list(self.sessions.values()):
-                if again:
+                if again and not (s._leave_fut and not s._leave_fut.done()):
                     s._closed()
                 else:
-                    s._gone(None)
+                    s._gone(None)  # closed for good, or it was leaving
             self._by_sid.clear()
             self._call(self.on_close, self.ws.close_code, again)
             if not again:

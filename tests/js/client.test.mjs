@@ -49,11 +49,17 @@ function get(port, p) {
   });
 }
 
-async function startDaemon(port = 0) {
+function writeConfig(config) {
+  const file = path.join(fs.mkdtempSync(path.join(TMP, "config-")), "visemed.json");
+  fs.writeFileSync(file, JSON.stringify(config));
+  return file;
+}
+
+async function startDaemon(port = 0, args = []) {
   const dir = fs.mkdtempSync(path.join(TMP, "daemon-"));
   const portFile = path.join(dir, "port");
   const err = fs.openSync(path.join(dir, "stderr"), "w");
-  const proc = spawn(VISEMED, ["serve", "--port", String(port), "--port-file", portFile], {
+  const proc = spawn(VISEMED, ["serve", "--port", String(port), "--port-file", portFile, ...args], {
     stdio: ["ignore", "ignore", err],
   });
   const d = { proc, dir, port: 0 };
@@ -491,6 +497,27 @@ test("VisemedMux: leave, and join again", async () => {
   assert.equal(ended.frames, speech.frames.length);
   console.log(`sid ${first} left, joined again as ${h2.sid}: ${frames.length} frames`);
   mux.close();
+  await stopDaemon(d);
+});
+
+test("VisemedMux: a join the daemon refuses after joined (too_many_clients) rejects", async () => {
+  const d = await startDaemon(0, ["--config", writeConfig({ limits: { max_clients_per_session: 1 } })]);
+  const base = `ws://127.0.0.1:${d.port}`;
+  const a = new VisemedMux(base, { WebSocket: WS, reconnect: false });
+  const b = new VisemedMux(base, { WebSocket: WS, reconnect: false });
+  await a.connect();
+  await b.connect();
+  await a.join("full");
+  const lefts = [];
+  await assert.rejects(b.join("full", { on: { left: (m) => lefts.push(m) } }), (e) => e instanceof VisemedError && e.code === "too_many_clients" && e.fatal);
+  assert.deepEqual(lefts.map((m) => m.code), ["too_many_clients"]);
+  assert.ok(!b.sessions.has("full"));
+  const frames = [];
+  const h = await b.join("other", { on: { frame: (f) => frames.push(f) } });
+  await voice(h, speech, "asap");
+  assert.equal(frames.length, speech.frames.length);
+  a.close();
+  b.close();
   await stopDaemon(d);
 });
 

@@ -55,6 +55,26 @@ def test_example_prints_render_frames():
             note(f"{pacing[0]}: {len(frames)} of {len(want)} frames equal to render")
 
 
+def test_example_over_mux():
+    """visemed-client --mux (JSON frames) and --binary: the same frames as
+    render, each message naming its session."""
+    sp = speech("bob")
+    want = sp.render()
+    with Daemon() as d:
+        for mode in ("--mux", "--binary"):
+            msgs = client(d, sp, "--session", "py-mux" + mode[2:], mode, "--burst")
+            assert msgs[0]["type"] == "ready" and msgs[-1]["type"] == "ended", (msgs[0], msgs[-1])
+            assert all(m["session"] == "py-mux" + mode[2:] for m in msgs), msgs[0]
+            frames = [m for m in msgs if m["type"] == "frame"]
+            assert len(frames) >= len(want) - d.loss_ok() - 2, (len(frames), len(want))
+            if mode == "--binary":
+                assert msgs[0]["frames"] == "binary", msgs[0]
+                assert_binary_frames(frames, want, "visemed-client --binary")
+            else:
+                assert_same_frames(frames, want, "visemed-client --mux", daemon=d)
+            note(f"{mode}: {len(frames)} of {len(want)} frames equal to render")
+
+
 def test_bad_session_id():
     sp = speech("bob")
     r = subprocess.run(["/usr/bin/python3", CLIENT, sp.wav, "--session", "no/slash"],
@@ -389,7 +409,8 @@ def test_mux_reconnects_and_joins_again():
 
 
 if __name__ == "__main__":
-    tap.run([test_example_prints_render_frames, test_bad_session_id, test_decode_binary_frames,
+    tap.run([test_example_prints_render_frames, test_example_over_mux, test_bad_session_id,
+             test_decode_binary_frames,
              test_mux_sessions_equal_render, test_mux_errors_stay_in_their_session,
              test_mux_send_audio_paces_itself, test_mux_leave_and_join_again,
              test_mux_token_sessions, test_mux_join_refused_after_joined,

@@ -23,7 +23,20 @@
 
 #define VCONN_KIND 0x78756d76u /* "vmux": the first member of a vconn */
 #define VC_CTRL 8              /* control messages a session may queue */
-#define VC_CTRL_MAX 1152       /* the server's CTRL_MAX plus the session field */
+/* of which non-fatal errors may take VC_CTRL - VC_RESERVE: ready, ended,
+ * joined, left and fatal errors always find room */
+#define VC_RESERVE 3
+#define VC_CTRL_MAX 1200       /* the server's CTRL_MAX plus the session and dropped fields */
+/* Speech audio for a speaking session (server.c's AUDIO_SLOTS, AUDIO_MAX):
+ * binary messages of sid + PCM, never dropped; allocated at its first. */
+#define VC_AUDIO_SLOTS 16
+#define VC_AUDIO_MAX 2048
+#define VC_AUDIO_BUF (LWS_PRE + 4 + VC_AUDIO_MAX)
+/* Sessions that left and whose last messages wait to be written: a client
+ * that joins and leaves without reading holds no more than this many. */
+#define MUX_MAX_LEAVING 256
+/* No sid has 'F', 1 as its first two bytes (a binary frames message). */
+#define SID_CLASH(slot) (((slot) & 0xffffu) == 0x0146u)
 #define SID_SLOT_BITS 20       /* a sid: its slot, and a generation above */
 #define MUX_MAX_SESSIONS (1u << SID_SLOT_BITS)
 /* Binary frames: weights as unsigned 16-bit fractions of [-1, 1]. */
@@ -31,6 +44,18 @@
 #define W_SCALE (2.0 / 65535.0)
 #define BIN_HEADER 4
 #define BIN_RECORD(n) (16 + 2 + 2 * (size_t)(n))
+
+/* A queue of control messages: a session's, or the connection's own
+ * errors.  Non-fatal errors beyond their share are dropped and counted;
+ * the next message of the queue that gets in says how many ("dropped"). */
+struct ctrlq {
+	unsigned char *buf; /* VC_CTRL x (LWS_PRE + VC_CTRL_MAX) */
+	size_t len[VC_CTRL];
+	uint64_t order[VC_CTRL];
+	bool minor[VC_CTRL]; /* a non-fatal error: may be dropped */
+	int head, n;
+	uint32_t dropped; /* since the last message that said so */
+};
 
 struct vm_mux_vconn {
 	uint32_t kind; /* VCONN_KIND */
@@ -47,11 +72,12 @@ struct vm_mux_vconn {
 	size_t frame_cap, frame_len;
 	bool frame_pending;
 	uint64_t frame_order;
-	/* control messages, each LWS_PRE + VC_CTRL_MAX */
-	unsigned char *ctrl;
-	size_t ctrl_len[VC_CTRL];
-	uint64_t ctrl_order[VC_CTRL];
-	int ctrl_head, ctrl_n;
+	struct ctrlq q;
+	/* speech audio (`speak`): VC_AUDIO_SLOTS x VC_AUDIO_BUF, NULL until used */
+	unsigned char *audio;
+	size_t audio_len[VC_AUDIO_SLOTS];
+	uint64_t audio_order[VC_AUDIO_SLOTS];
+	int audio_head, audio_n;
 };
 
 struct vm_mux {
@@ -62,11 +88,13 @@ struct vm_mux {
 	bool binary;
 	const struct vm_mux_env *env;
 	struct vm_mux_vconn **slots;
-	size_t n_slots, n_vconns;
+	size_t n_slots, n_vconns, n_leaving;
 	uint32_t generation;
 	uint64_t queued;
-	size_t frames_waiting, ctrl_waiting; /* vconns with a frame, with a control message */
-	size_t ctrl_cursor;                  /* where the next look for control begins */
+	struct ctrlq q; /* the connection's own errors (no session, or a join refused) */
+	size_t frames_waiting; /* vconns with a frame */
+	size_t msgs_waiting;   /* control and audio messages queued, all queues */
+	size_t ctrl_cursor;    /* where the next look for control begins */
 	int64_t waiting_since_ns;
 	unsigned char *batch; /* LWS_PRE + batch_cap */
 	size_t batch_cap;
@@ -106,25 +134,117 @@ int64_t vm_mux_waiting_since(const struct vm_mux *m)
 	return m->waiting_since_ns;
 }
 
+/* ---- control queues ---- */
+
+static int ctrlq_init(struct ctrlq *q)
+{
+	q->buf = malloc((size_t)VC_CTRL * (LWS_PRE + VC_CTRL_MAX));
+	return q->buf ? 0 : -ENOMEM;
+}
+
+static unsigned char *ctrlq_at(const struct ctrlq *q, int k) /* k-th from the head */
+{
+	return q->buf + (size_t)((q->head + k) % VC_CTRL) * (LWS_PRE + VC_CTRL_MAX) + LWS_PRE;
+}
+
+/* Removes the newest non-fatal error to make room: false when there is
+ * none. */
+static bool ctrlq_evict_minor(struct vm_mux *m, struct ctrlq *q)
+{
+	int k = q->n - 1;
+	while (k >= 0 && !q->minor[(q->head + k) % VC_CTRL])
+		k--;
+	if (k < 0)
+		return false;
+	for (; k + 1 < q->n; k++) {
+		int a = (q->head + k) % VC_CTRL, b = (q->head + k + 1) % VC_CTRL;
+		memcpy(ctrlq_at(q, k), ctrlq_at(q, k + 1), q->len[b]);
+		q->len[a] = q->len[b];
+		q->order[a] = q->order[b];
+		q->minor[a] = q->minor[b];
+	}
+	q->n--;
+	m->msgs_waiting--;
+	return true;
+}
+
+/* Queues `head` (which ends in '{' or ','), then `rest` (the message
+ * without its opening brace).  A non-fatal error (minor) gets in while the
+ * queue has room beyond VC_RESERVE, anything else while it has room at all
+ * (a queued non-fatal error gives its place up): a client that provokes
+ * errors faster than it reads loses errors, counted, never its session's
+ * ready, ended, left or fatal error.  Returns whether it was queued. */
+static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_t head_len,
+		      const char *rest, size_t rest_len, bool minor)
+{
+	bool room = minor ? q->n < VC_CTRL - VC_RESERVE : q->n < VC_CTRL;
+	if (!room && !minor && ctrlq_evict_minor(m, q)) {
+		q->dropped++; /* the error evicted */
+		vm_metrics.log_suppressed++;
+		room = true;
+	}
+	if (!room) {
+		q->dropped++;
+		vm_metrics.log_suppressed++;
+		return false;
+	}
+	char note[32];
+	int nn = 0;
+	if (q->dropped)
+		nn = snprintf(note, sizeof note, "\"dropped\":%u,", q->dropped);
+	if (head_len + (size_t)nn + rest_len > VC_CTRL_MAX) {
+		q->dropped++;
+		vm_metrics.log_suppressed++;
+		return false;
+	}
+	unsigned char *p = ctrlq_at(q, q->n);
+	int at = (q->head + q->n) % VC_CTRL;
+	memcpy(p, head, head_len);
+	memcpy(p + head_len, note, (size_t)nn);
+	memcpy(p + head_len + nn, rest, rest_len);
+	q->len[at] = head_len + (size_t)nn + rest_len;
+	q->order[at] = ++m->queued;
+	q->minor[at] = minor;
+	q->n++;
+	q->dropped = 0;
+	m->msgs_waiting++;
+	note_waiting(m);
+	return true;
+}
+
+static void ctrlq_pop(struct vm_mux *m, struct ctrlq *q)
+{
+	q->head = (q->head + 1) % VC_CTRL;
+	q->n--;
+	m->msgs_waiting--;
+}
+
+/* An error message of vm_protocol_error_json() that is not fatal. */
+static bool minor_error(const char *msg, size_t len)
+{
+	static const char head[] = "{\"type\":\"error\",", tail[] = "\"fatal\":false}";
+	return len > sizeof head + sizeof tail && !memcmp(msg, head, sizeof head - 1) &&
+	       !memcmp(msg + len - (sizeof tail - 1), tail, sizeof tail - 1);
+}
+
 /* ---- connection-level messages ---- */
 
 /* An error that concerns the connection, or a session named by `session`
- * (NULL: none), through the real connection's queue. */
+ * (NULL: none) that is not on it, in the connection's own queue: every
+ * such error answers something the client sent, so each may be dropped
+ * (and counted) when the client sends faster than it reads. */
 static void conn_error(struct vm_mux *m, const char *session, enum vm_error_code e,
 		       const char *message)
 {
-	char buf[640];
+	char buf[640], head[96];
 	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
 	vm_metrics.rejected[e]++;
-	if (session && n > 1 && n + strlen(session) + 16 < sizeof buf) {
-		char out[sizeof buf];
-		int k = snprintf(out, sizeof out, "{\"session\":\"%s\",%s", session, buf + 1);
-		if (k > 0 && (size_t)k < sizeof out) {
-			m->env->send_control(m->conn, out, (size_t)k);
-			return;
-		}
-	}
-	m->env->send_control(m->conn, buf, n);
+	int k = 1;
+	head[0] = '{';
+	if (session && strlen(session) <= 64)
+		k = snprintf(head, sizeof head, "{\"session\":\"%s\",", session);
+	if (n > 1)
+		ctrlq_put(m, &m->q, head, (size_t)k, buf + 1, n - 1, true);
 }
 
 void vm_mux_error(struct vm_mux *m, enum vm_error_code e, const char *message)
@@ -158,7 +278,7 @@ static int grow_batch(struct vm_mux *m, size_t n_sessions)
 static struct vm_mux_vconn *vconn_new(struct vm_mux *m, const char *id)
 {
 	size_t slot = 0;
-	while (slot < m->n_slots && m->slots[slot])
+	while (slot < m->n_slots && (m->slots[slot] || SID_CLASH(slot)))
 		slot++;
 	if (slot == MUX_MAX_SESSIONS || grow_batch(m, m->n_vconns + 1) < 0)
 		return NULL;
@@ -176,10 +296,8 @@ static struct vm_mux_vconn *vconn_new(struct vm_mux *m, const char *id)
 		return NULL;
 	vc->frame_cap = frame_room();
 	vc->frame = malloc(vc->frame_cap);
-	vc->ctrl = malloc((size_t)VC_CTRL * (LWS_PRE + VC_CTRL_MAX));
-	if (!vc->frame || !vc->ctrl) {
+	if (!vc->frame || ctrlq_init(&vc->q) < 0) {
 		free(vc->frame);
-		free(vc->ctrl);
 		free(vc);
 		return NULL;
 	}
@@ -224,6 +342,16 @@ static void vconn_detach(struct vm_mux_vconn *vc, int64_t now)
 	vc->s = NULL;
 }
 
+/* vc leaves once its queues are written (reap). */
+static void vconn_closing(struct vm_mux_vconn *vc)
+{
+	if (vc->closing)
+		return;
+	vc->closing = true;
+	vc->mux->n_leaving++;
+	note_waiting(vc->mux);
+}
+
 /* Leaves its session (when still a consumer) and frees vc. */
 static void vconn_release(struct vm_mux_vconn *vc, int64_t now)
 {
@@ -231,8 +359,9 @@ static void vconn_release(struct vm_mux_vconn *vc, int64_t now)
 	vconn_detach(vc, now);
 	if (vc->frame_pending)
 		m->frames_waiting--;
-	if (vc->ctrl_n)
-		m->ctrl_waiting--;
+	m->msgs_waiting -= (size_t)vc->q.n + (size_t)vc->audio_n;
+	if (vc->closing)
+		m->n_leaving--;
 	if (m->rx_vc == vc) {
 		m->rx_vc = NULL;
 		m->rx_discard = true;
@@ -240,34 +369,17 @@ static void vconn_release(struct vm_mux_vconn *vc, int64_t now)
 	m->slots[vc->sid & (MUX_MAX_SESSIONS - 1)] = NULL;
 	m->n_vconns--;
 	free(vc->frame);
-	free(vc->ctrl);
+	free(vc->q.buf);
+	free(vc->audio);
 	free(vc);
-}
-
-static unsigned char *ctrl_buf(struct vm_mux_vconn *vc, int i)
-{
-	return vc->ctrl + (size_t)i * (LWS_PRE + VC_CTRL_MAX) + LWS_PRE;
 }
 
 /* Queues a control message of vc's session: `head` is written first, then
  * the message without its opening brace. */
 static void vconn_queue(struct vm_mux_vconn *vc, const char *head, size_t head_len,
-			const char *rest, size_t rest_len)
+			const char *rest, size_t rest_len, bool minor)
 {
-	struct vm_mux *m = vc->mux;
-	if (vc->ctrl_n == VC_CTRL || head_len + rest_len > VC_CTRL_MAX) {
-		vm_metrics.log_suppressed++;
-		return;
-	}
-	int at = (vc->ctrl_head + vc->ctrl_n) % VC_CTRL;
-	unsigned char *p = ctrl_buf(vc, at);
-	memcpy(p, head, head_len);
-	memcpy(p + head_len, rest, rest_len);
-	vc->ctrl_len[at] = head_len + rest_len;
-	vc->ctrl_order[at] = ++m->queued;
-	if (!vc->ctrl_n++)
-		m->ctrl_waiting++;
-	note_waiting(m);
+	ctrlq_put(vc->mux, &vc->q, head, head_len, rest, rest_len, minor);
 }
 
 static const char ready_prefix[] = "{\"type\":\"ready\",";
@@ -289,11 +401,11 @@ static void send_control(struct vm_mux_vconn *vc, const char *msg, size_t len)
 		else
 			n = snprintf(head, sizeof head, "%s\"sid\":%u,", ready_prefix, vc->sid);
 		vconn_queue(vc, head, (size_t)n, msg + sizeof ready_prefix - 1,
-			    len - (sizeof ready_prefix - 1));
+			    len - (sizeof ready_prefix - 1), false);
 		return;
 	}
 	n = snprintf(head, sizeof head, "{\"session\":\"%s\",", vc->id);
-	vconn_queue(vc, head, (size_t)n, msg + 1, len - 1);
+	vconn_queue(vc, head, (size_t)n, msg + 1, len - 1, minor_error(msg, len));
 }
 
 static void put_u16(unsigned char *p, unsigned v)
@@ -400,9 +512,34 @@ void vm_mux_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
 
 void vm_mux_close(void *p)
 {
+	vconn_closing(p);
+}
+
+size_t vm_mux_audio_room(void *p)
+{
 	struct vm_mux_vconn *vc = p;
-	vc->closing = true;
-	note_waiting(vc->mux);
+	if (vc->closing || !vc->attached)
+		return 0;
+	if (!vc->audio && !(vc->audio = malloc((size_t)VC_AUDIO_SLOTS * VC_AUDIO_BUF)))
+		return 0;
+	return (size_t)(VC_AUDIO_SLOTS - vc->audio_n) * VC_AUDIO_MAX;
+}
+
+void vm_mux_send_audio(void *p, const void *data, size_t len)
+{
+	struct vm_mux_vconn *vc = p;
+	struct vm_mux *m = vc->mux;
+	if (vc->closing || !vc->audio || vc->audio_n == VC_AUDIO_SLOTS || len > VC_AUDIO_MAX)
+		return; /* audio_room said no room: the session sends none */
+	int at = (vc->audio_head + vc->audio_n) % VC_AUDIO_SLOTS;
+	unsigned char *b = vc->audio + (size_t)at * VC_AUDIO_BUF + LWS_PRE;
+	put_u32(b, vc->sid);
+	memcpy(b + 4, data, len);
+	vc->audio_len[at] = 4 + len;
+	vc->audio_order[at] = ++m->queued;
+	vc->audio_n++;
+	m->msgs_waiting++;
+	note_waiting(m);
 }
 
 bool vm_mux_frame_pending(void *p)
@@ -414,14 +551,24 @@ bool vm_mux_frame_pending(void *p)
 
 static void after_write(struct vm_mux *m)
 {
-	m->waiting_since_ns = (m->frames_waiting || m->ctrl_waiting) ? now_mono_ns() : 0;
-	if (m->frames_waiting || m->ctrl_waiting)
+	m->waiting_since_ns = (m->frames_waiting || m->msgs_waiting) ? now_mono_ns() : 0;
+	if (m->frames_waiting || m->msgs_waiting)
 		lws_callback_on_writable(m->wsi);
 }
 
+/* The order of vc's oldest control or audio message (UINT64_MAX: none);
+ * audio: which of them it is. */
+static uint64_t next_message(const struct vm_mux_vconn *vc, bool *audio)
+{
+	uint64_t c = vc->q.n ? vc->q.order[vc->q.head] : UINT64_MAX;
+	uint64_t a = vc->audio_n ? vc->audio_order[vc->audio_head] : UINT64_MAX;
+	*audio = a < c;
+	return a < c ? a : c;
+}
+
 /* One batch of the frames that may leave (those queued before their
- * session's next control message).  1: nothing to send, 0: sent, -1: the
- * socket failed. */
+ * session's next control or audio message).  1: nothing to send, 0: sent,
+ * -1: the socket failed. */
 static int write_frames(struct vm_mux *m)
 {
 	if (!m->frames_waiting)
@@ -437,8 +584,8 @@ static int write_frames(struct vm_mux *m)
 	}
 	for (size_t i = 0; i < m->n_slots; i++) {
 		struct vm_mux_vconn *vc = m->slots[i];
-		if (!vc || !vc->frame_pending ||
-		    (vc->ctrl_n && vc->ctrl_order[vc->ctrl_head] < vc->frame_order))
+		bool audio;
+		if (!vc || !vc->frame_pending || next_message(vc, &audio) < vc->frame_order)
 			continue;
 		if (!m->binary && count)
 			*p++ = ',';
@@ -474,25 +621,43 @@ static int write_frames(struct vm_mux *m)
 	return r < (int)len ? -1 : 0;
 }
 
-/* One control message of one session (round robin over the sessions). */
+/* One control or audio message: the connection's own errors first, then
+ * one session's (round robin over the sessions). */
 static int write_control(struct vm_mux *m)
 {
-	if (!m->ctrl_waiting)
+	if (!m->msgs_waiting)
 		return 1;
+	if (m->q.n) {
+		size_t len = m->q.len[m->q.head];
+		if (lws_write(m->wsi, ctrlq_at(&m->q, 0), len, LWS_WRITE_TEXT) < (int)len)
+			return -1;
+		ctrlq_pop(m, &m->q);
+		return 0;
+	}
 	for (size_t k = 0; k < m->n_slots; k++) {
 		size_t i = (m->ctrl_cursor + k) % m->n_slots;
 		struct vm_mux_vconn *vc = m->slots[i];
-		if (!vc || !vc->ctrl_n ||
-		    (vc->frame_pending && vc->frame_order < vc->ctrl_order[vc->ctrl_head]))
+		bool audio;
+		if (!vc || next_message(vc, &audio) == UINT64_MAX ||
+		    (vc->frame_pending && vc->frame_order < next_message(vc, &audio)))
 			continue;
-		unsigned char *buf = ctrl_buf(vc, vc->ctrl_head);
-		size_t len = vc->ctrl_len[vc->ctrl_head];
-		if (lws_write(m->wsi, buf, len, LWS_WRITE_TEXT) < (int)len)
-			return -1;
-		vc->ctrl_head = (vc->ctrl_head + 1) % VC_CTRL;
-		if (!--vc->ctrl_n)
-			m->ctrl_waiting--;
 		m->ctrl_cursor = i + 1;
+		if (audio) {
+			size_t len = vc->audio_len[vc->audio_head];
+			unsigned char *b = vc->audio + (size_t)vc->audio_head * VC_AUDIO_BUF + LWS_PRE;
+			if (lws_write(m->wsi, b, len, LWS_WRITE_BINARY) < (int)len)
+				return -1;
+			vc->audio_head = (vc->audio_head + 1) % VC_AUDIO_SLOTS;
+			vc->audio_n--;
+			m->msgs_waiting--;
+			if (vc->attached && vc->s)
+				vm_session_writable(vc->s, vc); /* room for more speech */
+			return 0;
+		}
+		size_t len = vc->q.len[vc->q.head];
+		if (lws_write(m->wsi, ctrlq_at(&vc->q, 0), len, LWS_WRITE_TEXT) < (int)len)
+			return -1;
+		ctrlq_pop(m, &vc->q);
 		return 0;
 	}
 	return 1; /* each waits for a frame before it */
@@ -504,7 +669,7 @@ static void reap(struct vm_mux *m)
 	int64_t now = 0;
 	for (size_t i = 0; i < m->n_slots; i++) {
 		struct vm_mux_vconn *vc = m->slots[i];
-		if (!vc || !vc->closing || vc->ctrl_n)
+		if (!vc || !vc->closing || vc->q.n || vc->audio_n)
 			continue;
 		if (!now)
 			now = now_mono_ns();
@@ -537,6 +702,19 @@ void vm_mux_flush(struct vm_mux *m)
 
 /* ---- receiving ---- */
 
+/* A fatal error of vc's session: it leaves the connection after the
+ * message (the others stay). */
+static void vconn_fatal(struct vm_mux_vconn *vc, enum vm_error_code e, const char *message,
+			int64_t now)
+{
+	char buf[512];
+	size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
+	vm_metrics.rejected[e]++;
+	send_control(vc, buf, n);
+	vconn_detach(vc, now);
+	vconn_closing(vc);
+}
+
 static void join(struct vm_mux *m, const char *id, const char *output, int64_t now)
 {
 	char path[96], checked[72], why[256];
@@ -560,6 +738,12 @@ static void join(struct vm_mux *m, const char *id, const char *output, int64_t n
 		conn_error(m, id, VM_ERR_FORBIDDEN, why);
 		return;
 	}
+	if (m->n_leaving >= MUX_MAX_LEAVING) {
+		snprintf(why, sizeof why, "%zu sessions left this connection and their last messages "
+					  "(left, ended) wait to be read: read them, then join", m->n_leaving);
+		conn_error(m, id, VM_ERR_LIMIT, why);
+		return;
+	}
 	enum vm_error_code e = VM_ERR_TOO_MANY_SESSIONS;
 	struct vm_session *s = m->env->open_session(id, now, &e, why, sizeof why);
 	if (!s) {
@@ -576,12 +760,12 @@ static void join(struct vm_mux *m, const char *id, const char *output, int64_t n
 	char msg[160];
 	int n = snprintf(msg, sizeof msg, "{\"type\":\"joined\",\"session\":\"%s\",\"sid\":%u}", id,
 			 vc->sid);
-	vconn_queue(vc, msg, 1, msg + 1, (size_t)n - 1);
+	vconn_queue(vc, msg, 1, msg + 1, (size_t)n - 1, false);
 	if (vm_session_attach_output(s, vc, &m->who, output, now) == 0) {
 		vc->attached = true;
 		vm_metrics.clients++;
 	} else {
-		vc->closing = true; /* the error is queued; it leaves after it */
+		vconn_closing(vc); /* the error is queued; it leaves after it */
 		m->env->left(s, now);
 		vc->s = NULL;
 	}
@@ -622,14 +806,15 @@ void vm_mux_text(struct vm_mux *m, const char *msg, size_t len, int64_t now)
 		char msg2[128];
 		int n = snprintf(msg2, sizeof msg2, "{\"type\":\"left\",\"session\":\"%s\"}", id);
 		vconn_detach(vc, now);
-		vconn_queue(vc, msg2, 1, msg2 + 1, (size_t)n - 1);
-		vc->closing = true;
+		vconn_queue(vc, msg2, 1, msg2 + 1, (size_t)n - 1, false);
+		vconn_closing(vc);
 		goto out;
 	}
 	if (!(m->grant.roles & VM_ROLE_PRODUCE)) {
-		conn_error(m, id, VM_ERR_FORBIDDEN,
-			   "this connection's token may watch, not produce: it may send join and "
-			   "leave only (its roles lack \"produce\")");
+		vconn_fatal(vc, VM_ERR_FORBIDDEN,
+			    "this connection's token may watch, not produce: it may send join and "
+			    "leave only (its roles lack \"produce\"); the session left this "
+			    "connection", now);
 		goto out;
 	}
 	if (vc->attached && vc->s)
@@ -679,8 +864,9 @@ void vm_mux_audio(struct vm_mux *m, const void *data, size_t len, bool first, bo
 		}
 		if (!(m->grant.roles & VM_ROLE_PRODUCE)) {
 			m->rx_discard = true;
-			conn_error(m, m->rx_vc->id, VM_ERR_FORBIDDEN,
-				   "this connection's token may watch, not produce: audio discarded");
+			vconn_fatal(m->rx_vc, VM_ERR_FORBIDDEN,
+				    "this connection's token may watch, not produce: audio discarded; "
+				    "the session left this connection", now);
 			return;
 		}
 	}
@@ -704,7 +890,8 @@ int vm_mux_new(struct lws *wsi, void *conn, const struct vm_client *who, const s
 	m->grant = *g;
 	m->binary = binary;
 	m->env = env;
-	if (grow_batch(m, 16) < 0) {
+	if (grow_batch(m, 16) < 0 || ctrlq_init(&m->q) < 0) {
+		free(m->batch);
 		free(m);
 		return -ENOMEM;
 	}
@@ -729,7 +916,7 @@ void vm_mux_drop_session(struct vm_mux *m, struct vm_session *s, enum vm_error_c
 		size_t n = vm_protocol_error_json(buf, sizeof buf, e, message);
 		vm_metrics.rejected[e]++;
 		send_control(vc, buf, n);
-		vc->closing = true;
+		vconn_closing(vc);
 	}
 }
 
@@ -742,5 +929,6 @@ void vm_mux_free(struct vm_mux *m, int64_t now)
 			vconn_release(m->slots[i], now);
 	free(m->slots);
 	free(m->batch);
+	free(m->q.buf);
 	free(m);
 }

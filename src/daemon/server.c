@@ -286,8 +286,10 @@ static void conn_send(void *p, const char *msg, size_t len, enum vm_send_kind ki
  * the session asked conn_audio_room first. */
 static void conn_send_audio(void *p, const void *data, size_t len)
 {
-	if (vm_mux_is_vconn(p))
-		return; /* speech audio is not sent back over /v1/mux */
+	if (vm_mux_is_vconn(p)) {
+		vm_mux_send_audio(p, data, len);
+		return;
+	}
 	struct conn *c = p;
 	if (c->closing || !c->audio || c->audio_n == AUDIO_SLOTS || len > AUDIO_MAX)
 		return;
@@ -302,7 +304,7 @@ static void conn_send_audio(void *p, const void *data, size_t len)
 static size_t conn_audio_room(void *p)
 {
 	if (vm_mux_is_vconn(p))
-		return (size_t)AUDIO_SLOTS * AUDIO_MAX;
+		return vm_mux_audio_room(p);
 	struct conn *c = p;
 	if (c->closing)
 		return 0;

@@ -54,7 +54,9 @@ struct ctrlq {
 	uint64_t order[VC_CTRL];
 	bool minor[VC_CTRL]; /* a non-fatal error: may be dropped */
 	int head, n;
+	int reserve;      /* slots non-fatal errors may not take */
 	uint32_t dropped; /* since the last message that said so */
+	char dropped_code[24]; /* the last one's */
 };
 
 struct vm_mux_vconn {
@@ -136,8 +138,9 @@ int64_t vm_mux_waiting_since(const struct vm_mux *m)
 
 /* ---- control queues ---- */
 
-static int ctrlq_init(struct ctrlq *q)
+static int ctrlq_init(struct ctrlq *q, int reserve)
 {
+	q->reserve = reserve;
 	q->buf = malloc((size_t)VC_CTRL * (LWS_PRE + VC_CTRL_MAX));
 	return q->buf ? 0 : -ENOMEM;
 }
@@ -145,6 +148,25 @@ static int ctrlq_init(struct ctrlq *q)
 static unsigned char *ctrlq_at(const struct ctrlq *q, int k) /* k-th from the head */
 {
 	return q->buf + (size_t)((q->head + k) % VC_CTRL) * (LWS_PRE + VC_CTRL_MAX) + LWS_PRE;
+}
+
+/* The code of an error message, as the last one dropped. */
+static void note_dropped(struct ctrlq *q, const unsigned char *msg, size_t len)
+{
+	static const char key[] = "\"code\":\"";
+	q->dropped++;
+	vm_metrics.log_suppressed++;
+	const unsigned char *p = msg, *end = msg + len;
+	while (p + sizeof key - 1 <= end && memcmp(p, key, sizeof key - 1))
+		p++;
+	if (p + sizeof key - 1 > end)
+		return;
+	p += sizeof key - 1;
+	size_t n = 0;
+	while (p + n < end && p[n] != '"' && n + 1 < sizeof q->dropped_code)
+		n++;
+	memcpy(q->dropped_code, p, n);
+	q->dropped_code[n] = 0;
 }
 
 /* Removes the newest non-fatal error to make room: false when there is
@@ -156,6 +178,7 @@ static bool ctrlq_evict_minor(struct vm_mux *m, struct ctrlq *q)
 		k--;
 	if (k < 0)
 		return false;
+	note_dropped(q, ctrlq_at(q, k), q->len[(q->head + k) % VC_CTRL]);
 	for (; k + 1 < q->n; k++) {
 		int a = (q->head + k) % VC_CTRL, b = (q->head + k + 1) % VC_CTRL;
 		memcpy(ctrlq_at(q, k), ctrlq_at(q, k + 1), q->len[b]);
@@ -177,15 +200,11 @@ static bool ctrlq_evict_minor(struct vm_mux *m, struct ctrlq *q)
 static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_t head_len,
 		      const char *rest, size_t rest_len, bool minor)
 {
-	bool room = minor ? q->n < VC_CTRL - VC_RESERVE : q->n < VC_CTRL;
-	if (!room && !minor && ctrlq_evict_minor(m, q)) {
-		q->dropped++; /* the error evicted */
-		vm_metrics.log_suppressed++;
+	bool room = minor ? q->n < VC_CTRL - q->reserve : q->n < VC_CTRL;
+	if (!room && !minor && ctrlq_evict_minor(m, q))
 		room = true;
-	}
 	if (!room) {
-		q->dropped++;
-		vm_metrics.log_suppressed++;
+		note_dropped(q, (const unsigned char *)rest, rest_len);
 		return false;
 	}
 	char note[32];
@@ -193,8 +212,7 @@ static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_
 	if (q->dropped)
 		nn = snprintf(note, sizeof note, "\"dropped\":%u,", q->dropped);
 	if (head_len + (size_t)nn + rest_len > VC_CTRL_MAX) {
-		q->dropped++;
-		vm_metrics.log_suppressed++;
+		note_dropped(q, (const unsigned char *)rest, rest_len);
 		return false;
 	}
 	unsigned char *p = ctrlq_at(q, q->n);
@@ -212,11 +230,26 @@ static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_
 	return true;
 }
 
-static void ctrlq_pop(struct vm_mux *m, struct ctrlq *q)
+/* The head of q has been written.  When messages were dropped and no
+ * later one has said so yet, an error says how many (its "dropped"), as
+ * soon as one fits: `session` names q's session (NULL: the connection's). */
+static void ctrlq_pop(struct vm_mux *m, struct ctrlq *q, const char *session)
 {
 	q->head = (q->head + 1) % VC_CTRL;
 	q->n--;
 	m->msgs_waiting--;
+	if (!q->dropped || q->n >= VC_CTRL - q->reserve)
+		return;
+	char msg[200], buf[400], head[96];
+	snprintf(msg, sizeof msg, "%u messages before this one were dropped: the client provoked "
+				  "errors faster than it read them (the last dropped: %s)",
+		 q->dropped, q->dropped_code[0] ? q->dropped_code : "?");
+	int n = vm_encode_error(buf, sizeof buf, q->dropped_code[0] ? q->dropped_code : "limit",
+				msg, false);
+	int k = session ? snprintf(head, sizeof head, "{\"session\":\"%s\",", session)
+			: snprintf(head, sizeof head, "{");
+	if (n > 1)
+		ctrlq_put(m, q, head, (size_t)k, buf + 1, (size_t)n - 1, true);
 }
 
 /* An error message of vm_protocol_error_json() that is not fatal. */
@@ -296,7 +329,7 @@ static struct vm_mux_vconn *vconn_new(struct vm_mux *m, const char *id)
 		return NULL;
 	vc->frame_cap = frame_room();
 	vc->frame = malloc(vc->frame_cap);
-	if (!vc->frame || ctrlq_init(&vc->q) < 0) {
+	if (!vc->frame || ctrlq_init(&vc->q, VC_RESERVE) < 0) {
 		free(vc->frame);
 		free(vc);
 		return NULL;
@@ -631,7 +664,7 @@ static int write_control(struct vm_mux *m)
 		size_t len = m->q.len[m->q.head];
 		if (lws_write(m->wsi, ctrlq_at(&m->q, 0), len, LWS_WRITE_TEXT) < (int)len)
 			return -1;
-		ctrlq_pop(m, &m->q);
+		ctrlq_pop(m, &m->q, NULL);
 		return 0;
 	}
 	for (size_t k = 0; k < m->n_slots; k++) {
@@ -657,7 +690,7 @@ static int write_control(struct vm_mux *m)
 		size_t len = vc->q.len[vc->q.head];
 		if (lws_write(m->wsi, ctrlq_at(&vc->q, 0), len, LWS_WRITE_TEXT) < (int)len)
 			return -1;
-		ctrlq_pop(m, &vc->q);
+		ctrlq_pop(m, &vc->q, vc->id);
 		return 0;
 	}
 	return 1; /* each waits for a frame before it */
@@ -890,7 +923,7 @@ int vm_mux_new(struct lws *wsi, void *conn, const struct vm_client *who, const s
 	m->grant = *g;
 	m->binary = binary;
 	m->env = env;
-	if (grow_batch(m, 16) < 0 || ctrlq_init(&m->q) < 0) {
+	if (grow_batch(m, 16) < 0 || ctrlq_init(&m->q, 0) < 0) {
 		free(m->batch);
 		free(m);
 		return -ENOMEM;

@@ -71,6 +71,9 @@ if lws_dep.found()
   # Many sessions over one connection (/v1/mux), JSON and binary frames.
   test('mux', python, args: [files('test_mux.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)
+  # Attacks on /v1/mux: tokens, ownership, floods; its control queues, speak.
+  test('mux-attacks', python, args: [files('test_mux_attacks.py')],
+    env: cli_env, protocol: 'tap', depends: visemed, timeout: 400)
   # Timings of TTS engines and aligners over WebSocket (format in phonemes).
   test('formats', python, args: [files('test_formats.py')],
     env: cli_env, protocol: 'tap', depends: visemed, timeout: 300)

@@ -231,8 +231,8 @@ static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_
 }
 
 /* The head of q has been written.  When messages were dropped and no
- * later one has said so yet, an error says how many (its "dropped"), as
- * soon as one fits: `session` names q's session (NULL: the connection's). */
+ * later one has said so yet, a message of type "dropped" says how many, as
+ * soon as it fits: `session` names q's session (NULL: the connection's). */
 static void ctrlq_pop(struct vm_mux *m, struct ctrlq *q, const char *session)
 {
 	q->head = (q->head + 1) % VC_CTRL;
@@ -240,15 +240,14 @@ static void ctrlq_pop(struct vm_mux *m, struct ctrlq *q, const char *session)
 	m->msgs_waiting--;
 	if (!q->dropped || q->n >= VC_CTRL - q->reserve)
 		return;
-	char msg[200], buf[400], head[96];
-	snprintf(msg, sizeof msg, "%u messages before this one were dropped: the client provoked "
-				  "errors faster than it read them (the last dropped: %s)",
-		 q->dropped, q->dropped_code[0] ? q->dropped_code : "?");
-	int n = vm_encode_error(buf, sizeof buf, q->dropped_code[0] ? q->dropped_code : "limit",
-				msg, false);
+	char buf[300], head[96];
+	int n = snprintf(buf, sizeof buf, "{\"type\":\"dropped\",\"message\":\"%u messages were "
+					  "dropped: the client provoked errors faster than it read "
+					  "them (the last: %s)\"}",
+			 q->dropped, q->dropped_code[0] ? q->dropped_code : "-");
 	int k = session ? snprintf(head, sizeof head, "{\"session\":\"%s\",", session)
 			: snprintf(head, sizeof head, "{");
-	if (n > 1)
+	if (n > 1 && (size_t)n < sizeof buf)
 		ctrlq_put(m, q, head, (size_t)k, buf + 1, (size_t)n - 1, true);
 }
 

@@ -11,8 +11,10 @@
  * binary layout of docs/PROTOCOL.md.
  *
  * Memory: a vconn and its buffers are allocated when a session joins, the
- * batch buffer grows then too; sending, batching and receiving audio do not
- * allocate.  Main thread only.
+ * batch buffer grows then too, a vconn's speech audio queue at its first
+ * `speak`; sending, batching and receiving audio do not allocate.  Control
+ * queues are bounded: non-fatal errors beyond their share are dropped and
+ * counted, and the client is told how many ("dropped").  Main thread only.
  */
 #ifndef VISEMED_MUX_H
 #define VISEMED_MUX_H
@@ -35,7 +37,8 @@ struct vm_mux_env {
 					   char *why, size_t why_len);
 	/* A consumer left s: the server frees it when nobody started it. */
 	void (*left)(struct vm_session *s, int64_t now);
-	/* A control message for the real connection (conn_send). */
+	/* A control message for the real connection (conn_send); unused
+	 * since the mux queues the connection's own errors itself. */
 	void (*send_control)(void *conn, const char *msg, size_t len);
 	/* The daemon's tokens now (a reload replaces them). */
 	const struct vm_auth *(*auth)(void);

@@ -363,7 +363,6 @@ def test_join_flood():
             mx = await Mux.open(d)
             for i in range(n_join):
                 await mx.send({"type": "join", "session": f"f-{i}"})
-            conn = [m for s, m in mx.msgs]
             await mx.wait(lambda: sum(1 for _, m in mx.msgs if m["type"] == "joined") +
                           told([m for _, m in mx.msgs]) >= n_join, timeout=60,
                           what="an answer to every join")
@@ -422,7 +421,6 @@ def test_binary_junk_flood():
             if burst == 10:
                 ended = asyncio.ensure_future(mux_run(mx, "mine", sp))
         await ended
-        conn = [m for s, m in mx.msgs if s is None]
         await mx.wait(lambda: told([m for s, m in mx.msgs if s is None]) >= n, timeout=30,
                       what=f"an answer to each of {n} messages")
         conn = [m for s, m in mx.msgs if s is None]
@@ -459,7 +457,6 @@ def test_join_leave_churn():
                                       compression=None, ping_interval=None, max_queue=1,
                                       read_limit=4096)
         rss0 = d.rss_kb()
-        burst = "".join([])
         for i in range(n):
             await ws.send('{"type":"join","session":"churn"}')
             await ws.send('{"type":"leave","session":"churn"}')
@@ -483,7 +480,6 @@ def test_join_leave_churn():
         await mx.close()
         await asyncio.sleep(0.2)
         assert d.metrics()["visemed_sessions"] == 0
-        del burst
 
     with Daemon() as d:
         d.drops_expected = True
@@ -550,7 +546,6 @@ def test_error_flood_keeps_ended():
         await mx.send({"type": "end", "session": "noisy"})
         await mx.wait(lambda: mx.of("noisy", "ended"), what="noisy's ended")
         await quiet
-        mine = [m for s, m in mx.msgs if s == "noisy"]
         await mx.wait(lambda: told([m for s, m in mx.msgs if s == "noisy"]) >= n,
                       what="every error told")
         mine = [m for s, m in mx.msgs if s == "noisy"]

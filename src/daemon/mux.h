@@ -11,8 +11,10 @@
  * binary layout of docs/PROTOCOL.md.
  *
  * Memory: a vconn and its buffers are allocated when a session joins, the
- * batch buffer grows then too; sending, batching and receiving audio do not
- * allocate.  Main thread only.
+ * batch buffer grows then too, a vconn's speech audio queue at its first
+ * `speak`; sending, batching and receiving audio do not allocate.  Control
+ * queues are bounded: non-fatal errors beyond their share are dropped and
+ * counted, and the client is told how many ("dropped").  Main thread only.
  */
 #ifndef VISEMED_MUX_H
 #define VISEMED_MUX_H
@@ -35,7 +37,8 @@ struct vm_mux_env {
 					   char *why, size_t why_len);
 	/* A consumer left s: the server frees it when nobody started it. */
 	void (*left)(struct vm_session *s, int64_t now);
-	/* A control message for the real connection (conn_send). */
+	/* A control message for the real connection (conn_send); unused
+	 * since the mux queues the connection's own errors itself. */
 	void (*send_control)(void *conn, const char *msg, size_t len);
 	/* The daemon's tokens now (a reload replaces them). */
 	const struct vm_auth *(*auth)(void);
@@ -75,5 +78,10 @@ size_t vm_mux_sessions(const struct vm_mux *m);
 void vm_mux_send(void *vc, const char *msg, size_t len, enum vm_send_kind kind);
 void vm_mux_close(void *vc);
 bool vm_mux_frame_pending(void *vc);
+/* `speak`: the session's audio as a binary message (sid, then the PCM), in
+ * order with its other messages; and the room in the vconn's audio queue
+ * (allocated at the first call: 0 when it cannot be). */
+void vm_mux_send_audio(void *vc, const void *data, size_t len);
+size_t vm_mux_audio_room(void *vc);
 
 #endif

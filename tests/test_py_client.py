@@ -342,9 +342,10 @@ def test_mux_token_sessions():
 
 
 def test_mux_join_refused_after_joined():
-    """A session at max_clients_per_session: the daemon says joined, then
-    too_many_clients (fatal for that session): join raises it, on_left
-    and on_error had it, and the connection goes on with another session."""
+    """A session at max_clients_per_session: the daemon refuses the join
+    with too_many_clients (before, it said joined first): join raises it,
+    on_error had it (on_left not: it never joined), and the connection goes
+    on with another session."""
     async def main(d):
         base = f"ws://127.0.0.1:{d.port}"
         async with VisemedMux(base) as a, VisemedMux(base) as b:
@@ -355,7 +356,7 @@ def test_mux_join_refused_after_joined():
                 raise AssertionError("joined a full session")
             except VisemedError as e:
                 assert e.code == "too_many_clients" and e.fatal, e
-            assert [m["code"] for m in lefts] == [m["code"] for m in errs] == ["too_many_clients"]
+            assert [m["code"] for m in errs] == ["too_many_clients"] and not lefts, (errs, lefts)
             assert "full" not in b.sessions
             frames = []
             h = await b.join("other", on_frame=frames.append)
@@ -408,10 +409,47 @@ def test_mux_reconnects_and_joins_again():
         d1.stop()
 
 
+def test_mux_speak_audio():
+    """speak on a session of a VisemedMux, with binary frames: its speech
+    reaches on_audio (the daemon's binary audio messages told apart from
+    the frames batches), as many samples as ended's duration says, the
+    same bytes as a plain VisemedClient's speak of the same text as a
+    daemon's first (espeak-ng carries state from one text to the next);
+    its frames decode."""
+    from visemed_client import VisemedClient
+    text = "Hello there, traveller."
+
+    async def plain(d):
+        got = bytearray()
+        async with VisemedClient(f"ws://127.0.0.1:{d.port}", session="solo") as c:
+            c.on_audio = got.extend
+            await c.speak(text)
+            await c.wait_ended(60)
+        return bytes(got)
+
+    async def mux(d):
+        async with VisemedMux(f"ws://127.0.0.1:{d.port}", binary=True) as mux:
+            audio, frames = bytearray(), []
+            s = await mux.join("npc-talks", on_audio=audio.extend, on_frame=frames.append)
+            await s.speak(text)
+            ended = await s.wait_ended(60)
+            return bytes(audio), frames, ended, s.ready["sample_rate"]
+
+    with Daemon() as d:
+        want = arun(plain(d))
+    with Daemon() as d:
+        audio, frames, ended, rate = arun(mux(d))
+    assert audio and audio == want, (len(audio), len(want))
+    assert abs(len(audio) / 2 / rate - ended["duration_s"]) < 0.01, (len(audio), ended)
+    assert frames and [f["seq"] for f in frames] == list(range(len(frames)))
+    note(f"speak over mux: {len(audio)} bytes of audio equal to the plain client's, "
+         f"{len(frames)} binary frames")
+
+
 if __name__ == "__main__":
     tap.run([test_example_prints_render_frames, test_example_over_mux, test_bad_session_id,
              test_decode_binary_frames,
              test_mux_sessions_equal_render, test_mux_errors_stay_in_their_session,
              test_mux_send_audio_paces_itself, test_mux_leave_and_join_again,
              test_mux_token_sessions, test_mux_join_refused_after_joined,
-             test_mux_reconnects_and_joins_again])
+             test_mux_reconnects_and_joins_again, test_mux_speak_audio])

@@ -177,6 +177,8 @@ export interface MuxSessionEvents {
   error: ErrorMessage;
   /** the left message, the fatal error that made it leave, or null: the connection closed for good */
   left: Left | ErrorMessage | null;
+  /** the speech audio of speak (s16le PCM, the sid taken off) */
+  audio: ArrayBuffer;
   message: { type: string; session: string; [key: string]: unknown };
 }
 

@@ -323,6 +323,13 @@ const seconds = () => performance.now() / 1000;
  * frames"): [{sid, seq, f0_hz, intensity_db, q: number[]}]; throws a
  * RangeError on a message that is not one.
  */
+/** A binary message of /v1/mux that is a batch of frames ('F', version 1),
+ * not a session's speech audio (no sid begins with those two bytes). */
+function isFramesBatch(data) {
+  const u = ArrayBuffer.isView(data) ? new Uint8Array(data.buffer, data.byteOffset, Math.min(2, data.byteLength)) : new Uint8Array(data, 0, Math.min(2, data.byteLength));
+  return u.length === 2 && u[0] === 0x46 && u[1] === 1;
+}
+
 export function decodeBinaryFrames(data) {
   const v = ArrayBuffer.isView(data) ? new DataView(data.buffer, data.byteOffset, data.byteLength) : new DataView(data);
   if (v.byteLength < 4 || v.getUint8(0) !== 0x46 || v.getUint8(1) !== 1) {
@@ -605,7 +612,7 @@ export class MuxSession extends Emitter {
     this.output = output;
   }
 
-  /** Asks the daemon to speak (its audio is not sent back over /v1/mux). */
+  /** Asks the daemon to speak: its audio comes as this session's "audio" events. */
   speak(text, opts = {}) {
     this.send({ type: "speak", text, ...opts });
   }
@@ -735,6 +742,12 @@ export class VisemedMux extends Emitter {
   }
 
   receive(data) {
+    if (typeof data !== "string" && !isFramesBatch(data)) {
+      // speech audio of a session (speak): its sid, then s16le PCM
+      const b = ArrayBuffer.isView(data) ? data.buffer.slice(data.byteOffset, data.byteOffset + data.byteLength) : data;
+      if (b.byteLength >= 4) this.bySid.get(new DataView(b).getUint32(0, true))?.emit("audio", b.slice(4));
+      return;
+    }
     if (typeof data !== "string") {
       let records;
       try {

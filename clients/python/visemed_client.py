@@ -256,7 +256,8 @@ def decode_binary_frames(data):
 class MuxSession:
     """One session of a VisemedMux connection (VisemedMux.join makes it):
     the calls of VisemedClient for its producer, and its own callbacks
-    (on_joined, on_ready, on_frame, on_ended, on_error, on_left), called
+    (on_joined, on_ready, on_frame, on_ended, on_error, on_left, on_audio:
+    the speech audio of `speak`, s16le bytes), called
     from the connection's reading task.  Frames have the shape of JSON
     frames whichever way they came (binary ones also: seq, t = seq / fps,
     w from the ready's weight_offset and weight_scale, f0_hz, intensity_db).
@@ -299,7 +300,7 @@ class MuxSession:
         self._t_last = None      # t of the newest frame received in it
         self._t0 = None          # when its first audio went (loop time)
         self.on_joined = self.on_ready = self.on_frame = self.on_ended = None
-        self.on_error = self.on_left = None
+        self.on_error = self.on_left = self.on_audio = None
 
     def __repr__(self):
         return f"<MuxSession {self.session} sid {self.sid}{' left' if self.left else ''}>"
@@ -498,7 +499,7 @@ class MuxSession:
         await self.send({"type": "output", "output": output})
 
     async def speak(self, text, **fields):
-        """The daemon speaks (its audio is not sent back over /v1/mux)."""
+        """The daemon speaks; its audio comes to on_audio (s16le bytes)."""
         await self.send({"type": "speak", "text": text, **fields})
 
     async def end(self):
@@ -613,6 +614,13 @@ class VisemedMux:
             del self._by_sid[s.sid]
 
     def _receive(self, raw):
+        if isinstance(raw, bytes) and raw[:2] != b"F\x01":
+            # speech audio of a session (speak): its sid, then s16le PCM
+            if len(raw) >= 4:
+                s = self._by_sid.get(struct.unpack_from("<I", raw)[0])
+                if s:
+                    self._call(s.on_audio, raw[4:])
+            return
         if isinstance(raw, bytes):
             try:
                 records = decode_binary_frames(raw)

@@ -797,6 +797,12 @@ static void join(struct vm_mux *m, const char *id, const char *output, int64_t n
 		vc->attached = true;
 		vm_metrics.clients++;
 	} else {
+		/* refused (too_many_clients, ...): its error goes, not the
+		 * joined queued before it, so that a client never sees a join
+		 * succeed that did not */
+		vc->q.head = (vc->q.head + 1) % VC_CTRL;
+		vc->q.n--;
+		m->msgs_waiting--;
 		vconn_closing(vc); /* the error is queued; it leaves after it */
 		m->env->left(s, now);
 		vc->s = NULL;

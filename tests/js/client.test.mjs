@@ -500,7 +500,7 @@ test("VisemedMux: leave, and join again", async () => {
   await stopDaemon(d);
 });
 
-test("VisemedMux: a join the daemon refuses after joined (too_many_clients) rejects", async () => {
+test("VisemedMux: a join the daemon refuses (too_many_clients, a full session) rejects", async () => {
   const d = await startDaemon(0, ["--config", writeConfig({ limits: { max_clients_per_session: 1 } })]);
   const base = `ws://127.0.0.1:${d.port}`;
   const a = new VisemedMux(base, { WebSocket: WS, reconnect: false });
@@ -509,8 +509,9 @@ test("VisemedMux: a join the daemon refuses after joined (too_many_clients) reje
   await b.connect();
   await a.join("full");
   const lefts = [];
-  await assert.rejects(b.join("full", { on: { left: (m) => lefts.push(m) } }), (e) => e instanceof VisemedError && e.code === "too_many_clients" && e.fatal);
-  assert.deepEqual(lefts.map((m) => m.code), ["too_many_clients"]);
+  const errs = [];
+  await assert.rejects(b.join("full", { on: { left: (m) => lefts.push(m), error: (m) => errs.push(m) } }), (e) => e instanceof VisemedError && e.code === "too_many_clients" && e.fatal);
+  assert.deepEqual(lefts, []);
   assert.ok(!b.sessions.has("full"));
   const frames = [];
   const h = await b.join("other", { on: { frame: (f) => frames.push(f) } });

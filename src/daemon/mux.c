@@ -459,56 +459,7 @@ static void put_f32(unsigned char *p, float f)
 	put_u32(p, v);
 }
 
-/* A number after `key` in the frame's text; 0 when it is not there. */
-static double field(const char *msg, const char *key, const char **after)
-{
-	const char *p = strstr(msg, key);
-	char *end;
-	if (!p) {
-		*after = NULL;
-		return 0;
-	}
-	double v = strtod(p + strlen(key), &end);
-	*after = end;
-	return v;
-}
-
-/* The frame message (visemed/encode.h: seq, t, w, f0_hz, intensity_db) as
- * one binary record; its length, 0 when it does not parse.  The text is
- * NUL-terminated by the encoder.  [RT] */
-static size_t encode_binary(struct vm_mux_vconn *vc, const char *msg, unsigned char *out,
-			    size_t cap)
-{
-	const char *p;
-	double seq = field(msg, "\"seq\":", &p);
-	if (!p)
-		return 0;
-	const char *w = strstr(msg, "\"w\":[");
-	if (!w)
-		return 0;
-	w += 5;
-	int n = 0;
-	unsigned char *q = out + 18;
-	while (*w && *w != ']' && n < VM_RETARGET_MAX_TARGETS) {
-		char *end;
-		double x = strtod(w, &end);
-		if (end == w || (size_t)(q + 2 - out) > cap)
-			return 0;
-		x = x < -1 ? -1 : x > 1 ? 1 : x;
-		put_u16(q, (unsigned)lround((x - W_OFFSET) / W_SCALE));
-		q += 2;
-		n++;
-		w = *end == ',' ? end + 1 : end;
-	}
-	double f0 = field(msg, "\"f0_hz\":", &p);
-	double db = field(msg, "\"intensity_db\":", &p);
-	put_u32(out, vc->sid);
-	put_u32(out + 4, (uint32_t)seq);
-	put_f32(out + 8, (float)f0);
-	put_f32(out + 12, (float)db);
-	put_u16(out + 16, (unsigned)n);
-	return (size_t)(q - out);
-}
+static void slot_frame(struct vm_mux_vconn *vc, size_t n);
 
 void vm_mux_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
 {
@@ -518,20 +469,49 @@ void vm_mux_send(void *p, const char *msg, size_t len, enum vm_send_kind kind)
 		send_control(vc, msg, len);
 		return;
 	}
-	if (vc->closing || len < 2)
+	if (vc->closing || len < 2 || m->binary)
+		return; /* a binary connection's frames come to vm_mux_send_frame */
+	size_t n = (size_t)snprintf((char *)vc->frame, vc->frame_cap, "{\"session\":\"%s\",", vc->id);
+	if (n + len - 1 > vc->frame_cap)
 		return;
-	size_t n;
-	if (m->binary) {
-		n = encode_binary(vc, msg, vc->frame, vc->frame_cap);
-	} else {
-		n = (size_t)snprintf((char *)vc->frame, vc->frame_cap, "{\"session\":\"%s\",", vc->id);
-		if (n + len - 1 > vc->frame_cap)
-			return;
-		memcpy(vc->frame + n, msg + 1, len - 1);
-		n += len - 1;
+	memcpy(vc->frame + n, msg + 1, len - 1);
+	slot_frame(vc, n + len - 1);
+}
+
+bool vm_mux_wants_values(void *p)
+{
+	return ((struct vm_mux_vconn *)p)->mux->binary;
+}
+
+/* A frame of a binary connection as its record (docs/PROTOCOL.md): sid,
+ * seq, f0, dB, n, then each weight as q = round((w - offset) / scale) of
+ * [-1, 1].  [RT] */
+void vm_mux_send_frame(void *p, const struct vm_session_frame *f, enum vm_send_kind kind)
+{
+	(void)kind;
+	struct vm_mux_vconn *vc = p;
+	int n = f->n < VM_RETARGET_MAX_TARGETS ? f->n : VM_RETARGET_MAX_TARGETS;
+	if (vc->closing || BIN_RECORD(n) > vc->frame_cap)
+		return;
+	unsigned char *out = vc->frame;
+	put_u32(out, vc->sid);
+	put_u32(out + 4, (uint32_t)f->seq);
+	put_f32(out + 8, f->f0_hz);
+	put_f32(out + 12, f->intensity_db);
+	put_u16(out + 16, (unsigned)n);
+	for (int i = 0; i < n; i++) {
+		float x = f->w[i];
+		x = x < -1.0f ? -1.0f : x > 1.0f ? 1.0f : x == x ? x : 0.0f;
+		put_u16(out + 18 + 2 * i, (unsigned)lround(((double)x - W_OFFSET) / W_SCALE));
 	}
-	if (!n)
-		return;
+	slot_frame(vc, BIN_RECORD(n));
+}
+
+/* The frame of n bytes at vc->frame waits for the connection's next batch,
+ * replacing one that waited (latest frame wins). */
+static void slot_frame(struct vm_mux_vconn *vc, size_t n)
+{
+	struct vm_mux *m = vc->mux;
 	vc->frame_len = n;
 	if (vc->frame_pending)
 		vm_metrics.frames_dropped++; /* latest frame wins */

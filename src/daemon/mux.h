@@ -78,6 +78,8 @@ size_t vm_mux_sessions(const struct vm_mux *m);
 void vm_mux_send(void *vc, const char *msg, size_t len, enum vm_send_kind kind);
 void vm_mux_close(void *vc);
 bool vm_mux_frame_pending(void *vc);
+bool vm_mux_wants_values(void *vc);
+void vm_mux_send_frame(void *vc, const struct vm_session_frame *f, enum vm_send_kind kind);
 /* `speak`: the session's audio as a binary message (sid, then the PCM), in
  * order with its other messages; and the room in the vconn's audio queue
  * (allocated at the first call: 0 when it cannot be). */

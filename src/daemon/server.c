@@ -334,6 +334,18 @@ static bool conn_frame_pending(void *p)
 	return ((struct conn *)p)->frame_pending;
 }
 
+/* A binary mux connection encodes its frames from their numbers. */
+static bool conn_wants_values(void *p)
+{
+	return vm_mux_is_vconn(p) && vm_mux_wants_values(p);
+}
+
+static void conn_send_frame(void *p, const struct vm_session_frame *f, enum vm_send_kind kind)
+{
+	if (vm_mux_is_vconn(p))
+		vm_mux_send_frame(p, f, kind);
+}
+
 /* A session of a mux connection is never held back: holding the socket
  * would hold every other session on it. */
 static bool conn_pause(void *p, bool paused)
@@ -360,6 +372,8 @@ static const struct vm_session_ops session_ops = {
 	.frame = session_frame,
 	.send_audio = conn_send_audio,
 	.audio_room = conn_audio_room,
+	.wants_values = conn_wants_values,
+	.send_frame = conn_send_frame,
 };
 
 /* Writes one queued message; returns -1 to close the connection. */

@@ -87,6 +87,7 @@ struct consumer {
 	char want[VM_RETARGET_NAME_MAX];
 	int stream;
 	bool frames;
+	bool values;     /* its frames go to ops->send_frame, as numbers */
 	bool audio_open; /* its binary message being received was accepted */
 };
 
@@ -460,6 +461,14 @@ static void end_audio(struct vm_session *s, const char *reason)
 		finish_utterance(s, reason);
 }
 
+/* x as the JSON frame writes it (visemed/encode.h: 2 decimals, half away
+ * from zero; not finite: 0). */
+static float two_decimals(float x)
+{
+	return isfinite(x) && fabsf(x) < 1e12f ? (float)((double)llround((double)x * 100.0) / 100.0)
+					       : 0.0f;
+}
+
 static void produce(struct vm_session *s, uint64_t k)
 {
 	const char *msg;
@@ -481,12 +490,24 @@ static void produce(struct vm_session *s, uint64_t k)
 		int si = s->cons[i].stream;
 		const struct stream *st = si >= 0 ? &s->streams[si] : NULL;
 		bool own = st && st->set && !st->identity;
+		enum vm_send_kind kind = s->asap ? VM_SEND_FRAME : VM_SEND_FRAME_NOW;
+		if (s->cons[i].values) {
+			struct vm_session_frame v = {
+				.seq = k,
+				.w = own ? st->values : f->weights,
+				.n = own ? vm_retarget_count(st->set) : vm_pipeline_model(s->p)->n_visemes,
+				.f0_hz = two_decimals(f->f0_hz),
+				.intensity_db = two_decimals(f->intensity_db),
+			};
+			s->cfg.ops->send_frame(s->cons[i].conn, &v, kind);
+			vm_metrics.frames_sent++;
+			continue;
+		}
 		const char *text = own ? st->text : msg;
 		int n = own ? st->len : len;
 		if (n < 0)
 			continue;
-		s->cfg.ops->send(s->cons[i].conn, text, (size_t)n,
-				 s->asap ? VM_SEND_FRAME : VM_SEND_FRAME_NOW);
+		s->cfg.ops->send(s->cons[i].conn, text, (size_t)n, kind);
 		vm_metrics.frames_sent++;
 	}
 	s->frames++;
@@ -675,6 +696,8 @@ int vm_session_attach_output(struct vm_session *s, void *conn, const struct vm_c
 	}
 	struct consumer *c = &s->cons[s->n_cons++];
 	*c = (struct consumer){.conn = conn, .who = w, .frames = true};
+	c->values = s->cfg.ops->wants_values && s->cfg.ops->send_frame &&
+		    s->cfg.ops->wants_values(conn);
 	s->empty_since_ns = 0;
 	if (output && output[0]) {
 		/* checked against the model of the next utterance (the running

@@ -50,6 +50,14 @@ struct vm_session_claim {
 
 struct vm_session;
 
+/* A frame as numbers (vm_session_ops.send_frame). */
+struct vm_session_frame {
+	uint64_t seq;
+	const float *w; /* n weights of the consumer's output set; borrowed */
+	int n;
+	float f0_hz, intensity_db; /* as the JSON frame writes them (2 decimals) */
+};
+
 struct vm_session_ops {
 	/* Sends or queues a message for conn. */
 	void (*send)(void *conn, const char *msg, size_t len, enum vm_send_kind kind);
@@ -77,6 +85,11 @@ struct vm_session_ops {
 	 * not.  Must not allocate. */
 	void (*frame)(const struct vm_session *s, const struct vm_model *m, uint64_t k,
 		      const float *weights);
+	/* Optional: true when conn encodes its frames itself (asked once, as
+	 * it joins); its frames then come to send_frame, as numbers, instead
+	 * of to send.  Must not allocate. */
+	bool (*wants_values)(void *conn);
+	void (*send_frame)(void *conn, const struct vm_session_frame *f, enum vm_send_kind kind);
 	/* Optional, for `speak`: queues a binary message (the synthesised
 	 * audio, s16le) for conn, in order with its other messages, never
 	 * dropped; and how many bytes conn can queue now (the session sends no

@@ -115,6 +115,8 @@ int vm_pipeline_emotion(struct vm_pipeline *p, double from_s, int emotion);
  * went backwards.  *frame (may be NULL) gets the frame's numbers.  [RT] */
 int vm_pipeline_frame_json(struct vm_pipeline *p, uint64_t k, const char **text,
 			   const struct vm_frame_out **frame);
+/* The same, its numbers only (no text): returns 0 or -EINVAL.  [RT] */
+int vm_pipeline_frame(struct vm_pipeline *p, uint64_t k, const struct vm_frame_out **frame);
 int vm_pipeline_frame_csv(struct vm_pipeline *p, uint64_t k, const char **text,
 			  const struct vm_frame_out **frame);
 

@@ -379,6 +379,11 @@ static int evaluate(struct vm_pipeline *p, uint64_t k, const struct vm_frame_out
 	return r;
 }
 
+int vm_pipeline_frame(struct vm_pipeline *p, uint64_t k, const struct vm_frame_out **frame)
+{
+	return evaluate(p, k, frame);
+}
+
 int vm_pipeline_frame_json(struct vm_pipeline *p, uint64_t k, const char **text,
 			   const struct vm_frame_out **frame)
 {

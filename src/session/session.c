@@ -96,6 +96,7 @@ struct consumer {
 struct stream {
 	struct vm_retarget *set; /* NULL: the slot is free */
 	bool identity;           /* set is the model's visemes: the pipeline's text */
+	bool want_text;          /* a consumer reads this tick's text */
 	struct vm_retarget_state *state;
 	float *values;
 	char *text; /* this tick's frame message */
@@ -386,24 +387,44 @@ static void streams_begin(struct vm_session *s, struct vm_retarget *set)
 		consumer_bind(s, &s->cons[i]);
 }
 
-/* This tick's frame for every stream.  [RT] */
-static void streams_frame(struct vm_session *s, uint64_t k, const char *msg, int len,
-			  const struct vm_frame_out *f)
+/* This tick's frame for every stream: retargeted, and encoded when a
+ * consumer reads it as text (want_text).  [RT] */
+static void streams_frame(struct vm_session *s, uint64_t k, const struct vm_frame_out *f)
 {
 	for (int i = 0; i < MAX_STREAMS; i++) {
 		struct stream *st = &s->streams[i];
 		if (!st->set)
 			continue;
 		if (st->identity)
-			continue; /* the pipeline's own text */
+			continue; /* the pipeline's own numbers and text */
 		vm_retarget_apply(st->set, st->state, f->weights, st->values);
+		if (!st->want_text)
+			continue;
 		struct vm_frame_out g = *f;
 		g.weights = st->values;
 		st->len = vm_encode_frame_json(st->text, st->cap, k, &g,
 					       vm_retarget_count(st->set), true);
 	}
-	(void)msg;
-	(void)len;
+}
+
+/* Which texts this tick's consumers read: the pipeline's (returned) and
+ * each stream's (want_text).  Consumers that take numbers read none. */
+static bool texts_wanted(struct vm_session *s)
+{
+	bool base = false;
+	for (int i = 0; i < MAX_STREAMS; i++)
+		s->streams[i].want_text = false;
+	for (size_t i = 0; i < s->n_cons; i++) {
+		const struct consumer *c = &s->cons[i];
+		if (!c->frames || c->values)
+			continue;
+		struct stream *st = c->stream >= 0 ? &s->streams[c->stream] : NULL;
+		if (st && st->set && !st->identity)
+			st->want_text = true;
+		else
+			base = true;
+	}
+	return base;
 }
 
 static void send_ready(struct vm_session *s, void *conn)
@@ -471,9 +492,10 @@ static float two_decimals(float x)
 
 static void produce(struct vm_session *s, uint64_t k)
 {
-	const char *msg;
+	const char *msg = NULL;
 	const struct vm_frame_out *f;
-	int len = vm_pipeline_frame_json(s->p, k, &msg, &f);
+	int len = texts_wanted(s) ? vm_pipeline_frame_json(s->p, k, &msg, &f)
+				  : vm_pipeline_frame(s->p, k, &f);
 	if (len < 0)
 		return;
 	/* made before the audio up to its horizon came (a late producer, or
@@ -483,7 +505,7 @@ static void produce(struct vm_session *s, uint64_t k)
 		vm_metrics.frames_early++;
 	if (s->cfg.ops->frame)
 		s->cfg.ops->frame(s, vm_pipeline_model(s->p), k, f->weights);
-	streams_frame(s, k, msg, len, f);
+	streams_frame(s, k, f);
 	for (size_t i = 0; i < s->n_cons; i++) {
 		if (!s->cons[i].frames)
 			continue;

@@ -105,42 +105,25 @@ class Emitter {
 }
 
 /**
- * One connection to one session, reconnecting when it drops.
- * Events (on(name, fn) returns a function that removes fn):
- *   open {reconnected}, close {code, reason, willReconnect},
- *   reconnecting {attempt, delayMs}, ready, frame, ended, error (a
- *   protocol error message), audio (ArrayBuffer: a binary message),
- *   message (every text message, parsed).
+ * A WebSocket that reconnects (with backoff) until closed: what
+ * VisemedClient and VisemedMux share.  Subclasses set `url` and implement
+ * receive(data), and may implement onOpen() (the socket is open, before
+ * "open" is emitted) and onLost(willReconnect) (before "close").
  */
-export class VisemedClient extends Emitter {
-  constructor(base, opts = {}) {
+class Connection extends Emitter {
+  constructor(opts) {
     super();
-    this.opts = {
-      session: "default",
-      token: undefined,
-      output: undefined,
-      reconnect: true,
-      minDelayMs: 250,
-      maxDelayMs: 5000,
-      ...opts,
-    };
-    this.url = sessionUrl(base, this.opts.session, this.opts);
-    this.WebSocket = this.opts.WebSocket || globalThis.WebSocket;
+    this.opts = opts;
+    this.WebSocket = opts.WebSocket || globalThis.WebSocket;
     if (!this.WebSocket) {
       throw new TypeError("no WebSocket: pass one as the WebSocket option (Node before 22)");
     }
     this.ws = null;
-    this.ready = null; // the last ready message
-    this.names = [];
-    this.fps = 60;
-    this.lastSeq = -1;
-    this.gaps = 0; // frames missing between consecutive seq (daemon skipped or dropped)
     this.attempt = 0;
     this.opened = 0; // times a connection opened
     this.closedByUser = false;
     this.permanent = null;
     this.timer = null;
-    this.pending = []; // start() promises waiting for ready
   }
 
   get connected() {
@@ -182,6 +165,7 @@ export class VisemedClient extends Emitter {
       const reconnected = this.opened > 0;
       this.opened++;
       this.attempt = 0;
+      this.onOpen();
       this.emit("open", { reconnected });
     };
     ws.onmessage = (ev) => this.receive(ev.data);
@@ -191,11 +175,15 @@ export class VisemedClient extends Emitter {
       this.ws = null;
       const willReconnect =
         this.opts.reconnect && !this.closedByUser && !this.permanent && this.opened > 0;
-      for (const p of this.pending.splice(0)) p.reject(new Error("connection closed"));
+      this.onLost(willReconnect);
       this.emit("close", { code: ev.code, reason: ev.reason, willReconnect });
       if (willReconnect) this.schedule();
     };
   }
+
+  onOpen() {}
+
+  onLost(willReconnect) {}
 
   schedule() {
     this.attempt++;
@@ -203,6 +191,47 @@ export class VisemedClient extends Emitter {
     const delayMs = Math.round(base * (0.75 + Math.random() * 0.5));
     this.emit("reconnecting", { attempt: this.attempt, delayMs });
     this.timer = setTimeout(() => this.open(), delayMs);
+  }
+
+  /** Closes for good (no reconnection). */
+  close(code = 1000, reason = "") {
+    this.closedByUser = true;
+    clearTimeout(this.timer);
+    this.timer = null;
+    if (this.ws) this.ws.close(code, reason);
+  }
+}
+
+/**
+ * One connection to one session, reconnecting when it drops.
+ * Events (on(name, fn) returns a function that removes fn):
+ *   open {reconnected}, close {code, reason, willReconnect},
+ *   reconnecting {attempt, delayMs}, ready, frame, ended, error (a
+ *   protocol error message), audio (ArrayBuffer: a binary message),
+ *   message (every text message, parsed).
+ */
+export class VisemedClient extends Connection {
+  constructor(base, opts = {}) {
+    super({
+      session: "default",
+      token: undefined,
+      output: undefined,
+      reconnect: true,
+      minDelayMs: 250,
+      maxDelayMs: 5000,
+      ...opts,
+    });
+    this.url = sessionUrl(base, this.opts.session, this.opts);
+    this.ready = null; // the last ready message
+    this.names = [];
+    this.fps = 60;
+    this.lastSeq = -1;
+    this.gaps = 0; // frames missing between consecutive seq (daemon skipped or dropped)
+    this.pending = []; // start() promises waiting for ready
+  }
+
+  onLost() {
+    for (const p of this.pending.splice(0)) p.reject(new Error("connection closed"));
   }
 
   receive(data) {
@@ -300,13 +329,6 @@ export class VisemedClient extends Emitter {
     this.send({ type: "end" });
   }
 
-  /** Closes for good (no reconnection). */
-  close(code = 1000, reason = "") {
-    this.closedByUser = true;
-    clearTimeout(this.timer);
-    this.timer = null;
-    if (this.ws) this.ws.close(code, reason);
-  }
 }
 
 // ---------------------------------------------------------------------------
@@ -643,10 +665,9 @@ export class MuxSession extends Emitter {
  * reason, willReconnect}, reconnecting {attempt, delayMs}, error (an error
  * that names no session of this connection), message (every text message).
  */
-export class VisemedMux extends Emitter {
+export class VisemedMux extends Connection {
   constructor(base, opts = {}) {
-    super();
-    this.opts = {
+    super({
       token: undefined,
       binary: false,
       reconnect: true,
@@ -654,86 +675,22 @@ export class VisemedMux extends Emitter {
       maxDelayMs: 5000,
       audioWindowMs: 9000,
       ...opts,
-    };
+    });
     this.url = muxUrl(base, this.opts);
-    this.WebSocket = this.opts.WebSocket || globalThis.WebSocket;
-    if (!this.WebSocket) {
-      throw new TypeError("no WebSocket: pass one as the WebSocket option (Node before 22)");
-    }
-    this.ws = null;
     this.sessions = new Map(); // id -> MuxSession, joined or joining
     this.bySid = new Map();
-    this.attempt = 0;
-    this.opened = 0;
-    this.closedByUser = false;
-    this.permanent = null;
-    this.timer = null;
   }
 
-  get connected() {
-    return !!this.ws && this.ws.readyState === 1;
+  onOpen() {
+    for (const s of this.sessions.values()) this.sendJoin(s);
   }
 
-  /** Opens the connection; resolves when it is open (rejects if the first try fails). */
-  connect() {
-    this.closedByUser = false;
-    return new Promise((resolve, reject) => {
-      const offOpen = this.on("open", () => {
-        offOpen();
-        offClose();
-        resolve(this);
-      });
-      const offClose = this.on("close", (ev) => {
-        if (this.opened) return;
-        offOpen();
-        offClose();
-        reject(new Error(`could not connect to ${this.url} (${ev.code} ${ev.reason || ""})`.trim()));
-      });
-      this.open();
-    });
-  }
-
-  open() {
-    clearTimeout(this.timer);
-    this.timer = null;
-    let ws;
-    try {
-      ws = new this.WebSocket(this.url);
-    } catch (e) {
-      this.emit("close", { code: 1006, reason: String(e), willReconnect: false });
-      return;
+  onLost(willReconnect) {
+    for (const s of [...this.sessions.values()]) {
+      if (willReconnect && !s.leaving) s.closed();
+      else s.gone(null); // closed for good, or it was leaving
     }
-    ws.binaryType = "arraybuffer";
-    this.ws = ws;
-    ws.onopen = () => {
-      const reconnected = this.opened > 0;
-      this.opened++;
-      this.attempt = 0;
-      for (const s of this.sessions.values()) this.sendJoin(s);
-      this.emit("open", { reconnected });
-    };
-    ws.onmessage = (ev) => this.receive(ev.data);
-    ws.onerror = () => {}; // a close follows
-    ws.onclose = (ev) => {
-      if (this.ws !== ws) return;
-      this.ws = null;
-      const willReconnect = this.opts.reconnect && !this.closedByUser && !this.permanent && this.opened > 0;
-      for (const s of [...this.sessions.values()]) {
-        if (willReconnect && !s.leaving) s.closed();
-        else s.gone(null); // closed for good, or it was leaving
-      }
-      this.bySid.clear();
-      this.emit("close", { code: ev.code, reason: ev.reason, willReconnect });
-      if (willReconnect) this.schedule();
-    };
-  }
-
-  schedule() {
-    this.attempt++;
-    const base = Math.min(this.opts.maxDelayMs, this.opts.minDelayMs * 2 ** (this.attempt - 1));
-    const delayMs = Math.round(base * (0.75 + Math.random() * 0.5));
-    this.emit("reconnecting", { attempt: this.attempt, delayMs });
-    this.timer = setTimeout(() => this.open(), delayMs);
+    this.bySid.clear();
   }
 
   forget(s) {
@@ -852,13 +809,6 @@ export class VisemedMux extends Emitter {
     });
   }
 
-  /** Closes for good (no reconnection). */
-  close(code = 1000, reason = "") {
-    this.closedByUser = true;
-    clearTimeout(this.timer);
-    this.timer = null;
-    if (this.ws) this.ws.close(code, reason);
-  }
 }
 
 /**

@@ -71,24 +71,22 @@ class VisemedError(Exception):
         self.fatal = bool(msg.get("fatal"))
 
 
-class VisemedClient:
-    def __init__(self, base, session="default", token=None, output=None, reconnect=False,
-                 min_delay_s=0.25, max_delay_s=5.0):
-        self.url = session_url(base, session, token, output)
+class _Connection:
+    """A WebSocket that reconnects (with back-off) until closed: what
+    VisemedClient and VisemedMux share.  Subclasses set url and implement
+    _receive(raw); _lost(again) runs as a connection drops, _given_up() when
+    it is closed while reconnecting, and _reopened() (a coroutine) before
+    on_open(True)."""
+
+    def __init__(self, url, reconnect, min_delay_s, max_delay_s):
+        self.url = url
         self.reconnect = reconnect
         self.min_delay_s, self.max_delay_s = min_delay_s, max_delay_s
         self.ws = None
-        self.ready = None
-        self.names = []
-        self.gaps = 0
-        self._last_seq = -1
-        self._pending = []       # futures of start() waiting for ready
-        self._ended = asyncio.Queue()
         self._closing = False
         self._permanent = None
         self._task = None
-        self.on_open = self.on_ready = self.on_frame = self.on_ended = None
-        self.on_error = self.on_audio = self.on_close = None
+        self.on_open = self.on_close = None
 
     async def __aenter__(self):
         await self.connect()
@@ -113,11 +111,8 @@ class VisemedClient:
                     self._receive(raw)
             except websockets.ConnectionClosed:
                 pass
-            for f in self._pending:
-                if not f.done():
-                    f.set_exception(ConnectionError("connection closed"))
-            self._pending.clear()
             again = self.reconnect and not self._closing and not self._permanent
+            self._lost(again)
             self._call(self.on_close, self.ws.close_code, again)
             if not again:
                 return
@@ -128,17 +123,59 @@ class VisemedClient:
                 try:
                     self.ws = await websockets.connect(self.url, max_size=None)
                     attempt = 0
-                    self._call(self.on_open, True)
                     break
                 except (OSError, websockets.InvalidHandshake):
                     continue
             if self._closing:
+                self._given_up()
                 return
+            await self._reopened()
+            self._call(self.on_open, True)
+
+    def _lost(self, again):
+        pass
+
+    def _given_up(self):
+        pass
+
+    async def _reopened(self):
+        pass
 
     @staticmethod
     def _call(fn, *args):
         if fn:
             fn(*args)
+
+    async def close(self):
+        self._closing = True
+        if self.ws:
+            await self.ws.close()
+        if self._task:
+            try:
+                await asyncio.wait_for(self._task, 5)
+            except (asyncio.TimeoutError, asyncio.CancelledError):
+                self._task.cancel()
+
+
+class VisemedClient(_Connection):
+    def __init__(self, base, session="default", token=None, output=None, reconnect=False,
+                 min_delay_s=0.25, max_delay_s=5.0):
+        super().__init__(session_url(base, session, token, output), reconnect, min_delay_s,
+                         max_delay_s)
+        self.ready = None
+        self.names = []
+        self.gaps = 0
+        self._last_seq = -1
+        self._pending = []       # futures of start() waiting for ready
+        self._ended = asyncio.Queue()
+        self.on_ready = self.on_frame = self.on_ended = None
+        self.on_error = self.on_audio = None
+
+    def _lost(self, again):
+        for f in self._pending:
+            if not f.done():
+                f.set_exception(ConnectionError("connection closed"))
+        self._pending.clear()
 
     def _receive(self, raw):
         if isinstance(raw, bytes):
@@ -213,16 +250,6 @@ class VisemedClient:
     async def wait_ended(self, timeout=None):
         """The next ended message."""
         return await asyncio.wait_for(self._ended.get(), timeout)
-
-    async def close(self):
-        self._closing = True
-        if self.ws:
-            await self.ws.close()
-        if self._task:
-            try:
-                await asyncio.wait_for(self._task, 5)
-            except (asyncio.TimeoutError, asyncio.CancelledError):
-                self._task.cancel()
 
 
 # ---------------------------------------------------------------------------
@@ -518,7 +545,7 @@ class MuxSession:
         return await asyncio.wait_for(self._leave_fut, timeout)
 
 
-class VisemedMux:
+class VisemedMux(_Connection):
     """One /v1/mux connection carrying many sessions:
 
         async with VisemedMux("ws://127.0.0.1:7681", binary=True) as mux:
@@ -538,74 +565,28 @@ class VisemedMux:
 
     def __init__(self, base, token=None, binary=False, reconnect=False, min_delay_s=0.25,
                  max_delay_s=5.0, audio_window_s=9.0):
-        self.url = mux_url(base, token, binary)
+        super().__init__(mux_url(base, token, binary), reconnect, min_delay_s, max_delay_s)
         self.binary = binary
-        self.reconnect = reconnect
-        self.min_delay_s, self.max_delay_s = min_delay_s, max_delay_s
         self.audio_window_s = audio_window_s
-        self.ws = None
         self.sessions = {}       # id -> MuxSession, joined or joining
         self._by_sid = {}
-        self._closing = False
-        self._permanent = None
-        self._task = None
-        self.on_open = self.on_error = self.on_close = None
+        self.on_error = None
 
-    async def __aenter__(self):
-        await self.connect()
-        return self
+    def _lost(self, again):
+        for s in list(self.sessions.values()):
+            if again and not (s._leave_fut and not s._leave_fut.done()):
+                s._closed()
+            else:
+                s._gone(None)  # closed for good, or it was leaving
+        self._by_sid.clear()
 
-    async def __aexit__(self, *exc):
-        await self.close()
+    def _given_up(self):
+        for s in list(self.sessions.values()):
+            s._gone(None)
 
-    async def connect(self):
-        """Opens the connection (raises if it cannot)."""
-        self._closing = False
-        self.ws = await websockets.connect(self.url, max_size=None)
-        self._call(self.on_open, False)
-        self._task = asyncio.ensure_future(self._run())
-        return self
-
-    async def _run(self):
-        attempt = 0
-        while True:
-            try:
-                async for raw in self.ws:
-                    self._receive(raw)
-            except websockets.ConnectionClosed:
-                pass
-            again = self.reconnect and not self._closing and not self._permanent
-            for s in list(self.sessions.values()):
-                if again and not (s._leave_fut and not s._leave_fut.done()):
-                    s._closed()
-                else:
-                    s._gone(None)  # closed for good, or it was leaving
-            self._by_sid.clear()
-            self._call(self.on_close, self.ws.close_code, again)
-            if not again:
-                return
-            while not self._closing:
-                attempt += 1
-                delay = min(self.max_delay_s, self.min_delay_s * 2 ** (attempt - 1))
-                await asyncio.sleep(delay * random.uniform(0.75, 1.25))
-                try:
-                    self.ws = await websockets.connect(self.url, max_size=None)
-                    attempt = 0
-                    break
-                except (OSError, websockets.InvalidHandshake):
-                    continue
-            if self._closing:
-                for s in list(self.sessions.values()):
-                    s._gone(None)
-                return
-            for s in list(self.sessions.values()):
-                await self._send_join(s)
-            self._call(self.on_open, True)
-
-    @staticmethod
-    def _call(fn, *args):
-        if fn:
-            fn(*args)
+    async def _reopened(self):
+        for s in list(self.sessions.values()):
+            await self._send_join(s)
 
     def _forget(self, s):
         if self.sessions.get(s.session) is s:
@@ -703,16 +684,6 @@ class VisemedMux:
         if s.left and s.left_by and s.left_by.get("type") == "error":
             raise VisemedError(s.left_by)  # joined, then refused (too_many_clients)
         return s
-
-    async def close(self):
-        self._closing = True
-        if self.ws:
-            await self.ws.close()
-        if self._task:
-            try:
-                await asyncio.wait_for(self._task, 5)
-            except (asyncio.TimeoutError, asyncio.CancelledError):
-                self._task.cancel()
 
 
 def read_wav(path):

@@ -210,7 +210,32 @@ class Connection extends Emitter {
  *   protocol error message), audio (ArrayBuffer: a binary message),
  *   message (every text message, parsed).
  */
-export class VisemedClient extends Connection {
+/**
+ * The messages of a session's producer, for VisemedClient and MuxSession
+ * (each has send()).
+ */
+const Producer = (Base) =>
+  class extends Base {
+    /** Phonemes [{p, start, end}] in media seconds. */
+    sendPhonemes(items, alphabet = "sampa") {
+      this.send({ type: "phonemes", alphabet, items });
+    }
+
+    emotion(emotion, at) {
+      this.send(at === undefined ? { type: "emotion", emotion } : { type: "emotion", emotion, at });
+    }
+
+    /** Asks the daemon to speak (a daemon without speak answers unknown_type); its audio comes as "audio" events. */
+    speak(text, opts = {}) {
+      this.send({ type: "speak", text, ...opts });
+    }
+
+    end() {
+      this.send({ type: "end" });
+    }
+  };
+
+export class VisemedClient extends Producer(Connection) {
   constructor(base, opts = {}) {
     super({
       session: "default",
@@ -306,28 +331,11 @@ export class VisemedClient extends Connection {
     this.ws.send(data);
   }
 
-  /** Phonemes [{p, start, end}] in media seconds. */
-  sendPhonemes(items, alphabet = "sampa") {
-    this.send({ type: "phonemes", alphabet, items });
-  }
-
-  emotion(emotion, at) {
-    this.send(at === undefined ? { type: "emotion", emotion } : { type: "emotion", emotion, at });
-  }
-
   /** This connection's own output set (null: the session's). */
   setOutput(output) {
     this.send({ type: "output", output });
   }
 
-  /** Asks the daemon to speak (where it has the speak message; else an unknown_type error). */
-  speak(text, opts = {}) {
-    this.send({ type: "speak", text, ...opts });
-  }
-
-  end() {
-    this.send({ type: "end" });
-  }
 
 }
 
@@ -393,7 +401,7 @@ export function decodeBinaryFrames(data) {
  * 10 s ahead: too_early), so audio faster than real time may be given to
  * it at once.
  */
-export class MuxSession extends Emitter {
+export class MuxSession extends Producer(Emitter) {
   constructor(mux, session, output) {
     super();
     this.mux = mux;
@@ -619,29 +627,12 @@ export class MuxSession extends Emitter {
     }
   }
 
-  /** Phonemes [{p, start, end}] in media seconds. */
-  sendPhonemes(items, alphabet = "sampa") {
-    this.send({ type: "phonemes", alphabet, items });
-  }
-
-  emotion(emotion, at) {
-    this.send(at === undefined ? { type: "emotion", emotion } : { type: "emotion", emotion, at });
-  }
-
   /** This session's output set on this connection (null: the session's); a reconnection joins with it. */
   setOutput(output) {
     this.send({ type: "output", output });
     this.output = output;
   }
 
-  /** Asks the daemon to speak: its audio comes as this session's "audio" events. */
-  speak(text, opts = {}) {
-    this.send({ type: "speak", text, ...opts });
-  }
-
-  end() {
-    this.send({ type: "end" });
-  }
 
   /** Leaves the session: resolves with the left message. */
   leave() {

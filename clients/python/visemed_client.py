@@ -157,7 +157,33 @@ class _Connection:
                 self._task.cancel()
 
 
-class VisemedClient(_Connection):
+class _Producer:
+    """The messages of a session's producer, for VisemedClient and
+    MuxSession (each has send() and the queue _ended)."""
+
+    async def send_phonemes(self, items, alphabet="sampa"):
+        await self.send({"type": "phonemes", "alphabet": alphabet, "items": list(items)})
+
+    async def emotion(self, emotion, at=None):
+        msg = {"type": "emotion", "emotion": emotion}
+        if at is not None:
+            msg["at"] = at
+        await self.send(msg)
+
+    async def speak(self, text, **fields):
+        """The daemon speaks (where it has the speak message); its audio
+        comes to on_audio (s16le bytes)."""
+        await self.send({"type": "speak", "text": text, **fields})
+
+    async def end(self):
+        await self.send({"type": "end"})
+
+    async def wait_ended(self, timeout=None):
+        """The next ended message."""
+        return await asyncio.wait_for(self._ended.get(), timeout)
+
+
+class VisemedClient(_Producer, _Connection):
     def __init__(self, base, session="default", token=None, output=None, reconnect=False,
                  min_delay_s=0.25, max_delay_s=5.0):
         super().__init__(session_url(base, session, token, output), reconnect, min_delay_s,
@@ -228,28 +254,10 @@ class VisemedClient(_Connection):
         """PCM bytes in the encoding of start."""
         await self.ws.send(bytes(pcm))
 
-    async def send_phonemes(self, items, alphabet="sampa"):
-        await self.send({"type": "phonemes", "alphabet": alphabet, "items": list(items)})
-
-    async def emotion(self, emotion, at=None):
-        msg = {"type": "emotion", "emotion": emotion}
-        if at is not None:
-            msg["at"] = at
-        await self.send(msg)
 
     async def set_output(self, output):
         await self.send({"type": "output", "output": output})
 
-    async def speak(self, text, **fields):
-        """The daemon speaks (where it has the speak message)."""
-        await self.send({"type": "speak", "text": text, **fields})
-
-    async def end(self):
-        await self.send({"type": "end"})
-
-    async def wait_ended(self, timeout=None):
-        """The next ended message."""
-        return await asyncio.wait_for(self._ended.get(), timeout)
 
 
 # ---------------------------------------------------------------------------
@@ -280,7 +288,7 @@ def decode_binary_frames(data):
     return out
 
 
-class MuxSession:
+class MuxSession(_Producer):
     """One session of a VisemedMux connection (VisemedMux.join makes it):
     the calls of VisemedClient for its producer, and its own callbacks
     (on_joined, on_ready, on_frame, on_ended, on_error, on_left, on_audio:
@@ -510,14 +518,6 @@ class MuxSession:
             self._check()
             await ev.wait()
 
-    async def send_phonemes(self, items, alphabet="sampa"):
-        await self.send({"type": "phonemes", "alphabet": alphabet, "items": list(items)})
-
-    async def emotion(self, emotion, at=None):
-        msg = {"type": "emotion", "emotion": emotion}
-        if at is not None:
-            msg["at"] = at
-        await self.send(msg)
 
     async def set_output(self, output):
         """This session's output set on this connection (None: the
@@ -525,16 +525,6 @@ class MuxSession:
         self.output = output
         await self.send({"type": "output", "output": output})
 
-    async def speak(self, text, **fields):
-        """The daemon speaks; its audio comes to on_audio (s16le bytes)."""
-        await self.send({"type": "speak", "text": text, **fields})
-
-    async def end(self):
-        await self.send({"type": "end"})
-
-    async def wait_ended(self, timeout=None):
-        """The next ended message."""
-        return await asyncio.wait_for(self._ended.get(), timeout)
 
     async def leave(self, timeout=10):
         """Leaves the session; returns the left message."""

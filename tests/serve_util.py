@@ -390,3 +390,19 @@ def arun(coro, timeout=100):
     async def guarded():
         return await asyncio.wait_for(coro, timeout)
     return asyncio.run(guarded())
+
+
+def bearer(token):
+    """The header of a request with token."""
+    return {"Authorization": f"Bearer {token}"}
+
+
+async def refused(url, **kw):
+    """The HTTP status that refused the WebSocket upgrade (fails if it was
+    accepted)."""
+    try:
+        ws = await websockets.connect(url, open_timeout=10, close_timeout=2, **kw)
+    except websockets.exceptions.InvalidStatusCode as e:
+        return e.status_code
+    await ws.close()
+    raise AssertionError(f"{url}: the upgrade was accepted")

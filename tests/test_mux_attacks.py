@@ -19,8 +19,8 @@ import tap  # noqa: E402
 
 import websockets  # noqa: E402
 
-from serve_util import Client, Daemon, arun, note, start_msg  # noqa: E402
-from test_mux import decode_binary  # noqa: E402
+from serve_util import Client, Daemon, arun, bearer, note, refused, start_msg  # noqa: E402
+from mux_util import Mux  # noqa: E402
 from test_serve import assert_same_frames, speech  # noqa: E402
 
 # The tokens of test_security.py (which runs its tests when imported).
@@ -32,103 +32,6 @@ TOKENS = [
     {"token": WATCHER, "roles": ["watch"]},
     {"token": NPC, "roles": ["produce", "watch"], "sessions": ["npc-*", "boss"]},
 ]
-
-
-def bearer(token):
-    return {"Authorization": f"Bearer {token}"}
-
-
-async def refused(url, **kw):
-    """The HTTP status that refused the WebSocket upgrade (fails if it was
-    accepted)."""
-    try:
-        ws = await websockets.connect(url, open_timeout=10, close_timeout=2, **kw)
-    except websockets.exceptions.InvalidStatusCode as e:
-        return e.status_code
-    await ws.close()
-    raise AssertionError(f"{url}: the upgrade was accepted")
-
-
-class Mux:
-    """A /v1/mux connection recording every message: text by session,
-    binary frames decoded (?frames=binary), other binary messages as speech
-    audio by sid; `order` keeps each session's messages in arrival order,
-    audio as {"type": "audio", "bytes": n}."""
-
-    def __init__(self, ws, binary=False):
-        self.ws = ws
-        self.binary_frames = binary
-        self.msgs = []  # (session or None, message)
-        self.frames_bin = []
-        self.audio = {}  # sid -> bytes
-        self.sid = {}
-        self.task = asyncio.ensure_future(self._read())
-
-    @classmethod
-    async def open(cls, d, query="", token=None, **kw):
-        ws = await websockets.connect(d.url(None, "/v1/mux" + query), max_size=None,
-                                      compression=None, ping_interval=None, open_timeout=10,
-                                      close_timeout=3,
-                                      extra_headers=bearer(token) if token else None, **kw)
-        return cls(ws, "frames=binary" in query)
-
-    async def _read(self):
-        try:
-            async for m in self.ws:
-                self.take(m)
-        except websockets.ConnectionClosed:
-            pass
-
-    def take(self, m):
-        if isinstance(m, bytes):
-            if self.binary_frames and m[:2] == b"F\x01":
-                self.frames_bin.extend(decode_binary(m))
-                return
-            (sid,) = struct.unpack_from("<I", m)
-            self.audio[sid] = self.audio.get(sid, b"") + m[4:]
-            sess = next((s for s, v in self.sid.items() if v == sid), None)
-            self.msgs.append((sess, {"type": "audio", "sid": sid, "bytes": len(m) - 4}))
-            return
-        o = json.loads(m)
-        if o["type"] == "frames":
-            for f in o["frames"]:
-                self.msgs.append((f.get("session"), f))
-        else:
-            self.msgs.append((o.get("session"), o))
-
-    async def send(self, o):
-        await self.ws.send(json.dumps(o) if isinstance(o, dict) else o)
-
-    async def audio_to(self, session, pcm, chunk=3200):
-        for i in range(0, len(pcm), chunk):
-            await self.ws.send(struct.pack("<I", self.sid[session]) + pcm[i:i + chunk])
-
-    def of(self, session, type_):
-        return [m for s, m in self.msgs if s == session and m["type"] == type_]
-
-    def errors(self, session=None):
-        return [m for s, m in self.msgs if s == session and m["type"] == "error"]
-
-    async def wait(self, pred, timeout=30, what="a message"):
-        t = 0.0
-        while not pred():
-            assert t < timeout, f"timed out waiting for {what}: {self.msgs[-5:]}"
-            await asyncio.sleep(0.02)
-            t += 0.02
-
-    async def join(self, session, **extra):
-        n = len(self.of(session, "joined")) + len(self.of(session, "error"))
-        await self.send(dict({"type": "join", "session": session}, **extra))
-        await self.wait(lambda: len(self.of(session, "joined")) + len(self.of(session, "error"))
-                        > n, what=f"joined {session}")
-        j = self.of(session, "joined")
-        assert len(j) + len(self.of(session, "error")) > n and j, self.of(session, "error")
-        self.sid[session] = j[-1]["sid"]
-        return j[-1]["sid"]
-
-    async def close(self):
-        await self.ws.close()
-        await self.task
 
 
 def told(msgs):
@@ -163,7 +66,7 @@ async def mux_run(mx, session, sp):
     assert mx.of(session, "ready"), mx.of(session, "error")
     await mx.send({"type": "phonemes", "session": session, "alphabet": "espeak",
                    "items": sp.items})
-    await mx.audio_to(session, sp.pcm)
+    await mx.audio(session, sp.pcm)
     await mx.send({"type": "end", "session": session})
     await mx.wait(lambda: mx.of(session, "ended"), what=f"{session}'s ended")
     return mx.of(session, "ended")[0]
@@ -511,7 +414,7 @@ def test_frames_stay_on_their_connection():
         assert len(b.of("b-only", "frame")) == len(sp.render())
         assert not [m for s, m in b.msgs if s == "a-only"], "a-only's messages reached B"
         assert not [m for s, m in a.msgs if s == "b-only"], "b-only's messages reached A"
-        assert not [f for f in c.frames_bin if f["sid"] != c_sid], "foreign frames reached C"
+        assert not [f for f in c.binary if f["sid"] != c_sid], "foreign frames reached C"
         assert not [m for s, m in c.msgs if s in ("a-only", "b-only")], "foreign messages at C"
         for x in (a, b, c):
             await x.close()
@@ -538,7 +441,7 @@ def test_error_flood_keeps_ended():
         await mx.wait(lambda: mx.of("noisy", "ready"), what="ready")
         await mx.send({"type": "phonemes", "session": "noisy", "alphabet": "espeak",
                        "items": sp.items})
-        await mx.audio_to("noisy", sp.pcm)
+        await mx.audio("noisy", sp.pcm)
         quiet = asyncio.ensure_future(mux_run(mx, "quiet", sp))
         bad = json.dumps({"type": "nonsense", "session": "noisy"})
         for _ in range(n):
@@ -614,11 +517,11 @@ def test_speak_audio_over_mux():
                 if m["type"] == "audio":
                     sent += m["bytes"] // 2
                 elif m["type"] == "frame":
-                    assert sent >= min(m["t"] * rate, len(mx.audio[mx.sid[s]]) // 2) - 1, \
+                    assert sent >= min(m["t"] * rate, len(mx.speech[mx.sid[s]]) // 2) - 1, \
                         (s, m["seq"], sent)
             assert seq[-1]["type"] == "ended" and seq[-1]["reason"] == "end", seq[-1]
             assert all(m["bytes"] <= 2048 for m in seq if m["type"] == "audio")
-            out.append((rate, mx.audio[mx.sid[s]], mx.of(s, "frame")))
+            out.append((rate, mx.speech[mx.sid[s]], mx.of(s, "frame")))
         await mx.close()
         return out
 

@@ -24,7 +24,7 @@ import tap  # noqa: E402
 import websockets  # noqa: E402  (Debian's python3-websockets, 10.x)
 
 from serve_util import (  # noqa: E402
-    TMP, VISEMED, Client, Daemon, arun, insecure_tls, start_msg)
+    TMP, VISEMED, Client, Daemon, arun, bearer, insecure_tls, refused, start_msg)
 
 # Made for these tests; a real one: openssl rand -hex 32
 PRODUCER = "3f1d6c0a9b8e7d2c5a4f3e2d1c0b9a8f7e6d5c4b3a291807f6e5d4c3b2a19080"
@@ -41,25 +41,10 @@ TOKENS = [
 ]
 
 
-def bearer(token):
-    return {"Authorization": f"Bearer {token}"}
-
-
 def tone(rate=16000, dur_s=0.5):
     """A quiet sawtooth-ish tone, s16le: something for the analyser."""
     n = int(rate * dur_s)
     return struct.pack(f"<{n}h", *(((i * 7) % 200 - 100) * 20 for i in range(n)))
-
-
-async def refused(url, **kw):
-    """The HTTP status that refused the WebSocket upgrade (fails if it was
-    accepted)."""
-    try:
-        ws = await websockets.connect(url, open_timeout=10, close_timeout=2, **kw)
-    except websockets.exceptions.InvalidStatusCode as e:
-        return e.status_code
-    await ws.close()
-    raise AssertionError(f"{url}: the upgrade was accepted")
 
 
 async def produce(d, session, ssl_ctx=None, **kw):

@@ -7,7 +7,7 @@ import struct
 
 import websockets
 
-from serve_util import bearer
+from serve_util import bearer, start_msg
 
 W_SCALE = 2.0 / 65535.0
 
@@ -109,3 +109,14 @@ def decode_binary(m):
                     "w": [-1.0 + q * W_SCALE for q in w]})
     assert at == len(m), (at, len(m))
     return out
+
+
+async def produce(mx, session, sp, pacing, **extra):
+    """start, phonemes (espeak), all the audio, end of joined session on mx."""
+    await mx.send(dict(start_msg(sp.rate, pacing), session=session, **extra))
+    await mx.wait(lambda: mx.of(session, "ready") or mx.of(session, "error"), what="ready")
+    assert mx.of(session, "ready"), mx.of(session, "error")
+    await mx.send({"type": "phonemes", "session": session, "alphabet": "espeak",
+                   "items": sp.items})
+    await mx.audio(session, sp.pcm)
+    await mx.send({"type": "end", "session": session})

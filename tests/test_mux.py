@@ -13,18 +13,8 @@ import tap  # noqa: E402
 import websockets  # noqa: E402
 
 from serve_util import Daemon, arun, note, start_msg  # noqa: E402
-from mux_util import W_SCALE, Mux  # noqa: E402
+from mux_util import W_SCALE, Mux, produce  # noqa: E402
 from test_serve import assert_same_frames, speech  # noqa: E402
-
-async def produce(mx, session, sp, pacing, **extra):
-    await mx.send(dict(start_msg(sp.rate, pacing), session=session, **extra))
-    await mx.wait(lambda: mx.of(session, "ready") or mx.of(session, "error"), what="ready")
-    assert mx.of(session, "ready"), mx.of(session, "error")
-    await mx.send({"type": "phonemes", "session": session, "alphabet": "espeak",
-                   "items": sp.items})
-    await mx.audio(session, sp.pcm)
-    await mx.send({"type": "end", "session": session})
-
 
 def test_sessions_equal_render():
     """Four sessions, asap and realtime, on one connection: each session's

@@ -20,7 +20,7 @@ import tap  # noqa: E402
 import websockets  # noqa: E402
 
 from serve_util import Client, Daemon, arun, bearer, note, refused, start_msg  # noqa: E402
-from mux_util import Mux  # noqa: E402
+from mux_util import Mux, produce  # noqa: E402
 from test_serve import assert_same_frames, speech  # noqa: E402
 
 # The tokens of test_security.py (which runs its tests when imported).
@@ -61,13 +61,7 @@ async def plain_run(d, session, sp, token=None, hold=None):
 
 async def mux_run(mx, session, sp):
     """start (asap), phonemes, audio, end of a joined session; its ended."""
-    await mx.send(dict(start_msg(sp.rate, "asap"), session=session))
-    await mx.wait(lambda: mx.of(session, "ready") or mx.of(session, "error"), what="ready")
-    assert mx.of(session, "ready"), mx.of(session, "error")
-    await mx.send({"type": "phonemes", "session": session, "alphabet": "espeak",
-                   "items": sp.items})
-    await mx.audio(session, sp.pcm)
-    await mx.send({"type": "end", "session": session})
+    await produce(mx, session, sp, "asap")
     await mx.wait(lambda: mx.of(session, "ended"), what=f"{session}'s ended")
     return mx.of(session, "ended")[0]
 

@@ -319,7 +319,8 @@ size_t vm_speech_audio(struct vm_speech *s, int16_t *x, size_t n)
 	size_t k = s->n_audio - s->taken;
 	if (k > n)
 		k = n;
-	memcpy(x, s->audio + s->taken, k * sizeof *x);
+	if (k) /* no audio yet: s->audio may still be NULL */
+		memcpy(x, s->audio + s->taken, k * sizeof *x);
 	s->taken += k;
 	pthread_mutex_unlock(&s->m);
 	return k;

@@ -4,7 +4,7 @@
 // (/v1/mux): sessions on one connection equal their own render in JSON
 // and binary frames, errors stay in their session, sendAudio paces 20 s of
 // audio given at once, leave and join again, reconnection that joins the
-// sessions again.  VISEMED is the program (tests/meson.build sets it).
+// sessions again, speech audio of speak over a binary mux connection.  VISEMED is the program (tests/meson.build sets it).
 import { test, after } from "node:test";
 import assert from "node:assert/strict";
 import { spawn, execFileSync } from "node:child_process";
@@ -520,6 +520,38 @@ test("VisemedMux: a join the daemon refuses (too_many_clients, a full session) r
   a.close();
   b.close();
   await stopDaemon(d);
+});
+
+test("VisemedMux: speak's audio reaches its session's audio events, told apart from binary frames", async () => {
+  const text = "Hello there, traveller.";
+  // espeak-ng carries state from one text to the next: each daemon speaks once
+  const d1 = await startDaemon();
+  const plain = new VisemedClient(`ws://127.0.0.1:${d1.port}`, { session: "js-solo", WebSocket: WS, reconnect: false });
+  const want = [];
+  plain.on("audio", (a) => want.push(Buffer.from(a)));
+  await plain.connect();
+  const plainEnded = waitFor(plain, "ended", () => true, 60000);
+  plain.speak(text);
+  await plainEnded;
+  plain.close();
+  await stopDaemon(d1);
+  const d2 = await startDaemon();
+  const mux = new VisemedMux(`ws://127.0.0.1:${d2.port}`, { binary: true, WebSocket: WS, reconnect: false });
+  await mux.connect();
+  const audio = [];
+  const frames = [];
+  const h = await mux.join("js-talks", { on: { audio: (a) => audio.push(Buffer.from(a)), frame: (f) => frames.push(f) } });
+  const ended = waitFor(h, "ended", () => true, 60000);
+  h.speak(text);
+  const e = await ended;
+  const got = Buffer.concat(audio);
+  assert.ok(got.length > 0);
+  assert.ok(got.equals(Buffer.concat(want)), `${got.length} bytes over mux, ${Buffer.concat(want).length} plain`);
+  assert.ok(Math.abs(got.length / 2 / h.ready.sample_rate - e.duration_s) < 0.01);
+  assert.deepEqual(frames.map((f) => f.seq), frames.map((_, i) => i));
+  console.log(`speak over mux: ${got.length} bytes of audio equal to the plain client's, ${frames.length} binary frames`);
+  mux.close();
+  await stopDaemon(d2);
 });
 
 test("VisemedMux reconnects after the daemon restarts and joins its sessions again", async () => {

@@ -63,10 +63,12 @@ double vm_expressive_weight(enum vm_phone_class cls, const struct vm_weight_rang
 #define F0_BINS_PER_OCTAVE 48.0
 #define DB_STEP 0.25
 
+/* The bins clamp before converting: a value out of range (an intensity of
+ * inf from samples of 1e38 in f32 input) lands in the end bin, NaN in 0. */
 static int f0_bin(double f)
 {
-	int b = (int)floor(log2(f / F0_BASE_HZ) * F0_BINS_PER_OCTAVE);
-	return b < 0 ? 0 : b >= VM_REFSTATS_F0_BINS ? VM_REFSTATS_F0_BINS - 1 : b;
+	double b = floor(log2(f / F0_BASE_HZ) * F0_BINS_PER_OCTAVE);
+	return !(b >= 0.0) ? 0 : b >= VM_REFSTATS_F0_BINS ? VM_REFSTATS_F0_BINS - 1 : (int)b;
 }
 
 static double f0_of_bin(double b)
@@ -76,8 +78,8 @@ static double f0_of_bin(double b)
 
 static int db_bin(double d)
 {
-	int b = (int)floor(d / DB_STEP);
-	return b < 0 ? 0 : b >= VM_REFSTATS_DB_BINS ? VM_REFSTATS_DB_BINS - 1 : b;
+	double b = floor(d / DB_STEP);
+	return !(b >= 0.0) ? 0 : b >= VM_REFSTATS_DB_BINS ? VM_REFSTATS_DB_BINS - 1 : (int)b;
 }
 
 int vm_refstats_init(struct vm_refstats *r, size_t window_frames)

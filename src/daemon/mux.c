@@ -84,7 +84,6 @@ struct vm_mux_vconn {
 
 struct vm_mux {
 	struct lws *wsi;
-	void *conn;
 	struct vm_client who;
 	struct vm_grant grant;
 	bool binary;
@@ -230,14 +229,20 @@ static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_
 	return true;
 }
 
+/* The head of q goes, unsent or written. */
+static void ctrlq_drop_head(struct vm_mux *m, struct ctrlq *q)
+{
+	q->head = (q->head + 1) % VC_CTRL;
+	q->n--;
+	m->msgs_waiting--;
+}
+
 /* The head of q has been written.  When messages were dropped and no
  * later one has said so yet, a message of type "dropped" says how many, as
  * soon as it fits: `session` names q's session (NULL: the connection's). */
 static void ctrlq_pop(struct vm_mux *m, struct ctrlq *q, const char *session)
 {
-	q->head = (q->head + 1) % VC_CTRL;
-	q->n--;
-	m->msgs_waiting--;
+	ctrlq_drop_head(m, q);
 	if (!q->dropped || q->n >= VC_CTRL - q->reserve)
 		return;
 	char buf[300], head[96];
@@ -650,8 +655,8 @@ static int write_control(struct vm_mux *m)
 		size_t i = (m->ctrl_cursor + k) % m->n_slots;
 		struct vm_mux_vconn *vc = m->slots[i];
 		bool audio;
-		if (!vc || next_message(vc, &audio) == UINT64_MAX ||
-		    (vc->frame_pending && vc->frame_order < next_message(vc, &audio)))
+		uint64_t next = vc ? next_message(vc, &audio) : UINT64_MAX;
+		if (next == UINT64_MAX || (vc->frame_pending && vc->frame_order < next))
 			continue;
 		m->ctrl_cursor = i + 1;
 		if (audio) {
@@ -780,9 +785,7 @@ static void join(struct vm_mux *m, const char *id, const char *output, int64_t n
 		/* refused (too_many_clients, ...): its error goes, not the
 		 * joined queued before it, so that a client never sees a join
 		 * succeed that did not */
-		vc->q.head = (vc->q.head + 1) % VC_CTRL;
-		vc->q.n--;
-		m->msgs_waiting--;
+		ctrlq_drop_head(m, &vc->q);
 		vconn_closing(vc); /* the error is queued; it leaves after it */
 		m->env->left(s, now);
 		vc->s = NULL;
@@ -896,14 +899,13 @@ void vm_mux_audio(struct vm_mux *m, const void *data, size_t len, bool first, bo
 
 /* ---- life ---- */
 
-int vm_mux_new(struct lws *wsi, void *conn, const struct vm_client *who, const struct vm_grant *g,
+int vm_mux_new(struct lws *wsi, const struct vm_client *who, const struct vm_grant *g,
 	       bool binary, const struct vm_mux_env *env, struct vm_mux **out)
 {
 	struct vm_mux *m = calloc(1, sizeof *m);
 	if (!m)
 		return -ENOMEM;
 	m->wsi = wsi;
-	m->conn = conn;
 	m->who = *who;
 	m->grant = *g;
 	m->binary = binary;

@@ -37,17 +37,13 @@ struct vm_mux_env {
 					   char *why, size_t why_len);
 	/* A consumer left s: the server frees it when nobody started it. */
 	void (*left)(struct vm_session *s, int64_t now);
-	/* A control message for the real connection (conn_send); unused
-	 * since the mux queues the connection's own errors itself. */
-	void (*send_control)(void *conn, const char *msg, size_t len);
 	/* The daemon's tokens now (a reload replaces them). */
 	const struct vm_auth *(*auth)(void);
 };
 
-/* The mux of real connection `conn` (the server's, passed back to
- * env->send_control) on wsi; who and g are copied.  binary: frames in the
+/* The mux of the connection on wsi; who and g are copied.  binary: frames in the
  * binary layout.  0, or -ENOMEM. */
-int vm_mux_new(struct lws *wsi, void *conn, const struct vm_client *who, const struct vm_grant *g,
+int vm_mux_new(struct lws *wsi, const struct vm_client *who, const struct vm_grant *g,
 	       bool binary, const struct vm_mux_env *env, struct vm_mux **out);
 /* Leaves every session (NULL allowed). */
 void vm_mux_free(struct vm_mux *m, int64_t now);

@@ -974,11 +974,6 @@ static void mux_left(struct vm_session *s, int64_t now)
 		free_session(s);
 }
 
-static void mux_send_control(void *conn, const char *msg, size_t len)
-{
-	conn_send(conn, msg, len, VM_SEND_CONTROL);
-}
-
 static const struct vm_auth *mux_auth(void)
 {
 	return srv.cfg.auth;
@@ -987,7 +982,6 @@ static const struct vm_auth *mux_auth(void)
 static const struct vm_mux_env mux_env = {
 	.open_session = mux_open_session,
 	.left = mux_left,
-	.send_control = mux_send_control,
 	.auth = mux_auth,
 };
 
@@ -1016,7 +1010,7 @@ static void mux_established(struct conn *c, struct lws *wsi)
 		return;
 	}
 	bool binary = frames && !strcmp(frames, "binary");
-	if (vm_mux_new(wsi, c, &c->who, &g, binary, &mux_env, &c->mux) < 0) {
+	if (vm_mux_new(wsi, &c->who, &g, binary, &mux_env, &c->mux) < 0) {
 		send_fatal(c, VM_ERR_LIMIT, "out of memory");
 		return;
 	}

@@ -28,6 +28,10 @@ extern "C" {
 /* Weights are written within +-this (an output set's ranges are too). */
 #define VM_ENCODE_WEIGHT_MAX 1000.0f
 
+/* Digits after the decimal point of the frame message's f0_hz and
+ * intensity_db. */
+#define VM_ENCODE_AUDIO_DECIMALS 2
+
 /* {"type":"frame","seq":S,"t":T,"w":[...]} plus "f0_hz" and "intensity_db"
  * when with_audio. */
 int vm_encode_frame_json(char *buf, size_t cap, uint64_t seq, const struct vm_frame_out *f,
@@ -42,6 +46,10 @@ int vm_encode_csv_header(char *buf, size_t cap, const struct vm_model *m);
 /* The same with an output set's target names (visemed/retarget.h). */
 struct vm_retarget;
 int vm_encode_csv_header_output(char *buf, size_t cap, const struct vm_retarget *r);
+
+/* v as the encoder writes it with `decimals` digits: rounded half away
+ * from zero, 0 when not finite or 1e12 or more. */
+double vm_encode_rounded(double v, int decimals);
 
 /* Room a frame message or CSV row of n weights needs at most. */
 size_t vm_encode_frame_max(int n_weights);

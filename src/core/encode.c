@@ -53,11 +53,23 @@ static void put_uint(struct out *o, uint64_t v)
 
 /* v with `decimals` digits after the point; |v| < 1e12, NaN and infinities
  * write 0 (they cannot occur, but must never become invalid JSON). */
+static const double scale[] = {1, 10, 100, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9};
+
+/* v, or 0 where put_fixed() writes 0: not finite, or 1e12 or more. */
+static double writable(double v)
+{
+	return !isfinite(v) || fabs(v) >= 1e12 ? 0.0 : v;
+}
+
+double vm_encode_rounded(double v, int decimals)
+{
+	v = writable(v);
+	return (double)llround(v * scale[decimals]) / scale[decimals];
+}
+
 static void put_fixed(struct out *o, double v, int decimals)
 {
-	static const double scale[] = {1, 10, 100, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9};
-	if (!isfinite(v) || fabs(v) >= 1e12)
-		v = 0.0;
+	v = writable(v);
 	if (v < 0.0) {
 		PUT(o, "-");
 		v = -v;
@@ -114,9 +126,9 @@ int vm_encode_frame_json(char *buf, size_t cap, uint64_t seq, const struct vm_fr
 	PUT(&o, "]");
 	if (with_audio) {
 		PUT(&o, ",\"f0_hz\":");
-		put_fixed(&o, f->f0_hz, 2);
+		put_fixed(&o, f->f0_hz, VM_ENCODE_AUDIO_DECIMALS);
 		PUT(&o, ",\"intensity_db\":");
-		put_fixed(&o, f->intensity_db, 2);
+		put_fixed(&o, f->intensity_db, VM_ENCODE_AUDIO_DECIMALS);
 	}
 	PUT(&o, "}");
 	return finish(&o, buf);

@@ -407,6 +407,14 @@ static void streams_frame(struct vm_session *s, uint64_t k, const struct vm_fram
 	}
 }
 
+/* The stream of c's own output set this tick; NULL: c reads the
+ * pipeline's frame (the model's visemes). */
+static struct stream *own_stream(struct vm_session *s, const struct consumer *c)
+{
+	struct stream *st = c->stream >= 0 ? &s->streams[c->stream] : NULL;
+	return st && st->set && !st->identity ? st : NULL;
+}
+
 /* Which texts this tick's consumers read: the pipeline's (returned) and
  * each stream's (want_text).  Consumers that take numbers read none. */
 static bool texts_wanted(struct vm_session *s)
@@ -418,8 +426,8 @@ static bool texts_wanted(struct vm_session *s)
 		const struct consumer *c = &s->cons[i];
 		if (!c->frames || c->values)
 			continue;
-		struct stream *st = c->stream >= 0 ? &s->streams[c->stream] : NULL;
-		if (st && st->set && !st->identity)
+		struct stream *st = own_stream(s, c);
+		if (st)
 			st->want_text = true;
 		else
 			base = true;
@@ -482,14 +490,6 @@ static void end_audio(struct vm_session *s, const char *reason)
 		finish_utterance(s, reason);
 }
 
-/* x as the JSON frame writes it (visemed/encode.h: 2 decimals, half away
- * from zero; not finite: 0). */
-static float two_decimals(float x)
-{
-	return isfinite(x) && fabsf(x) < 1e12f ? (float)((double)llround((double)x * 100.0) / 100.0)
-					       : 0.0f;
-}
-
 static void produce(struct vm_session *s, uint64_t k)
 {
 	const char *msg = NULL;
@@ -509,24 +509,23 @@ static void produce(struct vm_session *s, uint64_t k)
 	for (size_t i = 0; i < s->n_cons; i++) {
 		if (!s->cons[i].frames)
 			continue;
-		int si = s->cons[i].stream;
-		const struct stream *st = si >= 0 ? &s->streams[si] : NULL;
-		bool own = st && st->set && !st->identity;
+		const struct stream *own = own_stream(s, &s->cons[i]);
 		enum vm_send_kind kind = s->asap ? VM_SEND_FRAME : VM_SEND_FRAME_NOW;
 		if (s->cons[i].values) {
 			struct vm_session_frame v = {
 				.seq = k,
-				.w = own ? st->values : f->weights,
-				.n = own ? vm_retarget_count(st->set) : vm_pipeline_model(s->p)->n_visemes,
-				.f0_hz = two_decimals(f->f0_hz),
-				.intensity_db = two_decimals(f->intensity_db),
+				.w = own ? own->values : f->weights,
+				.n = own ? vm_retarget_count(own->set) : vm_pipeline_model(s->p)->n_visemes,
+				.f0_hz = (float)vm_encode_rounded(f->f0_hz, VM_ENCODE_AUDIO_DECIMALS),
+				.intensity_db = (float)vm_encode_rounded(f->intensity_db,
+									 VM_ENCODE_AUDIO_DECIMALS),
 			};
 			s->cfg.ops->send_frame(s->cons[i].conn, &v, kind);
 			vm_metrics.frames_sent++;
 			continue;
 		}
-		const char *text = own ? st->text : msg;
-		int n = own ? st->len : len;
+		const char *text = own ? own->text : msg;
+		int n = own ? own->len : len;
 		if (n < 0)
 			continue;
 		s->cfg.ops->send(s->cons[i].conn, text, (size_t)n, kind);
@@ -1692,11 +1691,12 @@ static void push_samples(struct vm_session *s, const uint8_t *p, size_t n_sample
 			vm_session_analyse(s);
 		return;
 	}
-	if (s->producer)
+	if (s->producer) {
 		set_paused(s, s->producer);
-	if (s->producer && !s->paused) {
-		refuse_beyond(s, p, n_samples);
-		return;
+		if (!s->paused) { /* it cannot be held back */
+			refuse_beyond(s, p, n_samples);
+			return;
+		}
 	}
 	s->samples += n_samples;
 	/* More than the buffer holds in one piece, while it is full with audio

@@ -511,6 +511,18 @@ def test_capture_frames_from_real_speech():
         f"voiced live, {sum(1 for r in offline if r[1] > 0)} offline"
 
 
+def collect(out, m):
+    """A frame (with its arrival time) or an error of a capture session into
+    out["frames"] or out["errors"]; anything else is unexpected."""
+    if m["type"] == "frame":
+        m["recv"] = time.monotonic()
+        out["frames"].append(m)
+    elif m["type"] == "error":
+        out["errors"].append(m)
+    else:
+        raise AssertionError(f"unexpected message {m}")
+
+
 async def mic_consumer(port):
     out = {"frames": [], "errors": []}
     async with websockets.connect(f"ws://127.0.0.1:{port}/v1/sessions/mic",
@@ -532,14 +544,7 @@ async def mic_consumer(port):
                   "end": round(p["end"] + off, 6)} for p in PHONEMES]
         await ws.send(json.dumps({"type": "phonemes", "alphabet": "espeak", "items": items}))
         while out["frames"][-1]["t"] < off + PERIOD_S:
-            m = await recv_json(ws, 2)
-            if m["type"] == "frame":
-                m["recv"] = time.monotonic()
-                out["frames"].append(m)
-            elif m["type"] == "error":
-                out["errors"].append(m)
-            else:
-                raise AssertionError(f"unexpected message {m}")
+            collect(out, await recv_json(ws, 2))
     return out
 
 
@@ -623,14 +628,7 @@ async def recognising_watcher(port, seconds):
         out["error_at"] = time.monotonic()
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            m = await recv_json(ws, 2)
-            if m["type"] == "frame":
-                m["recv"] = time.monotonic()
-                out["frames"].append(m)
-            elif m["type"] == "error":
-                out["errors"].append(m)
-            else:
-                raise AssertionError(f"unexpected message {m}")
+            collect(out, await recv_json(ws, 2))
     return out
 
 

@@ -335,8 +335,6 @@ export class VisemedClient extends Producer(Connection) {
   setOutput(output) {
     this.send({ type: "output", output });
   }
-
-
 }
 
 // ---------------------------------------------------------------------------
@@ -799,7 +797,6 @@ export class VisemedMux extends Connection {
       return s;
     });
   }
-
 }
 
 /**

@@ -254,7 +254,6 @@ class VisemedClient(_Producer, _Connection):
         """PCM bytes in the encoding of start."""
         await self.ws.send(bytes(pcm))
 
-
     async def set_output(self, output):
         await self.send({"type": "output", "output": output})
 
@@ -518,13 +517,11 @@ class MuxSession(_Producer):
             self._check()
             await ev.wait()
 
-
     async def set_output(self, output):
         """This session's output set on this connection (None: the
         session's); a reconnection joins with it."""
         self.output = output
         await self.send({"type": "output", "output": output})
-
 
     async def leave(self, timeout=10):
         """Leaves the session; returns the left message."""

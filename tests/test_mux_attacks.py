@@ -96,7 +96,7 @@ def test_upgrade_needs_a_token():
 
 def test_watcher_cannot_produce():
     """A watch-only token joins and receives the frames of a session someone
-    else produces; its start (before the owner's), phonemes and audio (the
+    else produces; its start (before the owner's), phonemes, speak and audio (the
     sid's binary message) get `forbidden` naming the session, fatal, and the
     session leaves its connection (joined again: a new sid).  The victim's
     ended and frames equal a run nobody attacked.  Fails on a daemon whose
@@ -118,6 +118,7 @@ def test_watcher_cannot_produce():
             assert e["code"] == "forbidden" and e["fatal"] is True, e
             for msg in ({"type": "phonemes", "session": "show", "alphabet": "espeak",
                          "items": [{"p": "a", "start": 0.1, "end": 0.3}]},
+                        {"type": "speak", "session": "show", "text": "Not mine to say."},
                         struct.pack("<I", 0) + b"\x10\x10" * 8000):
                 sid = await w.join("show")
                 if isinstance(msg, bytes):
@@ -138,7 +139,7 @@ def test_watcher_cannot_produce():
         same_run(got, base, "victim")
         await w.wait(lambda: w.of("show", "ended"), what="the watcher's ended")
         assert w.of("show", "frame"), "the watcher received no frame"
-        assert [m["code"] for m in w.errors("show")] == ["forbidden"] * 3, w.errors("show")
+        assert [m["code"] for m in w.errors("show")] == ["forbidden"] * 4, w.errors("show")
         note(f"watcher: 3 x forbidden, {len(w.of('show', 'frame'))} frames watched; the "
              f"victim's {got[0]['frames']} frames equal the unattacked run's")
         await w.close()

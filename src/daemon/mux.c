@@ -29,6 +29,7 @@
 #define VC_CTRL_MAX 1200       /* the server's CTRL_MAX plus the session and dropped fields */
 /* Speech audio for a speaking session (server.c's AUDIO_SLOTS, AUDIO_MAX):
  * binary messages of sid + PCM, never dropped; allocated at its first. */
+#define CTRL_PER_PASS 32       /* control and audio messages written per POLLOUT */
 #define VC_AUDIO_SLOTS 16
 #define VC_AUDIO_MAX 2048
 #define VC_AUDIO_BUF (LWS_PRE + 4 + VC_AUDIO_MAX)
@@ -53,6 +54,9 @@ struct ctrlq {
 	size_t len[VC_CTRL];
 	uint64_t order[VC_CTRL];
 	bool minor[VC_CTRL]; /* a non-fatal error: may be dropped */
+	/* the messages a queued one stands for if it is dropped: itself (not
+	 * a "dropped" notice), and those its "dropped" field tells of */
+	uint32_t tells[VC_CTRL];
 	int head, n;
 	int reserve;      /* slots non-fatal errors may not take */
 	uint32_t dropped; /* since the last message that said so */
@@ -149,11 +153,11 @@ static unsigned char *ctrlq_at(const struct ctrlq *q, int k) /* k-th from the he
 	return q->buf + (size_t)((q->head + k) % VC_CTRL) * (LWS_PRE + VC_CTRL_MAX) + LWS_PRE;
 }
 
-/* The code of an error message, as the last one dropped. */
-static void note_dropped(struct ctrlq *q, const unsigned char *msg, size_t len)
+/* count more messages dropped, the last of them msg (its code is kept). */
+static void note_dropped(struct ctrlq *q, const unsigned char *msg, size_t len, uint32_t count)
 {
 	static const char key[] = "\"code\":\"";
-	q->dropped++;
+	q->dropped += count;
 	vm_metrics.log_suppressed++;
 	const unsigned char *p = msg, *end = msg + len;
 	while (p + sizeof key - 1 <= end && memcmp(p, key, sizeof key - 1))
@@ -177,13 +181,15 @@ static bool ctrlq_evict_minor(struct vm_mux *m, struct ctrlq *q)
 		k--;
 	if (k < 0)
 		return false;
-	note_dropped(q, ctrlq_at(q, k), q->len[(q->head + k) % VC_CTRL]);
+	int at = (q->head + k) % VC_CTRL;
+	note_dropped(q, ctrlq_at(q, k), q->len[at], q->tells[at]);
 	for (; k + 1 < q->n; k++) {
 		int a = (q->head + k) % VC_CTRL, b = (q->head + k + 1) % VC_CTRL;
 		memcpy(ctrlq_at(q, k), ctrlq_at(q, k + 1), q->len[b]);
 		q->len[a] = q->len[b];
 		q->order[a] = q->order[b];
 		q->minor[a] = q->minor[b];
+		q->tells[a] = q->tells[b];
 	}
 	q->n--;
 	m->msgs_waiting--;
@@ -195,15 +201,18 @@ static bool ctrlq_evict_minor(struct vm_mux *m, struct ctrlq *q)
  * queue has room beyond VC_RESERVE, anything else while it has room at all
  * (a queued non-fatal error gives its place up): a client that provokes
  * errors faster than it reads loses errors, counted, never its session's
- * ready, ended, left or fatal error.  Returns whether it was queued. */
-static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_t head_len,
-		      const char *rest, size_t rest_len, bool minor)
+ * ready, ended, left or fatal error.  notice: the message is the
+ * "dropped" notice itself, which answers nothing.  Returns whether it was
+ * queued. */
+static bool ctrlq_put_as(struct vm_mux *m, struct ctrlq *q, const char *head, size_t head_len,
+			 const char *rest, size_t rest_len, bool minor, bool notice)
 {
+	uint32_t self = notice ? 0 : 1;
 	bool room = minor ? q->n < VC_CTRL - q->reserve : q->n < VC_CTRL;
 	if (!room && !minor && ctrlq_evict_minor(m, q))
 		room = true;
 	if (!room) {
-		note_dropped(q, (const unsigned char *)rest, rest_len);
+		note_dropped(q, (const unsigned char *)rest, rest_len, self);
 		return false;
 	}
 	char note[32];
@@ -211,7 +220,7 @@ static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_
 	if (q->dropped)
 		nn = snprintf(note, sizeof note, "\"dropped\":%u,", q->dropped);
 	if (head_len + (size_t)nn + rest_len > VC_CTRL_MAX) {
-		note_dropped(q, (const unsigned char *)rest, rest_len);
+		note_dropped(q, (const unsigned char *)rest, rest_len, self);
 		return false;
 	}
 	unsigned char *p = ctrlq_at(q, q->n);
@@ -222,11 +231,18 @@ static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_
 	q->len[at] = head_len + (size_t)nn + rest_len;
 	q->order[at] = ++m->queued;
 	q->minor[at] = minor;
+	q->tells[at] = self + q->dropped;
 	q->n++;
 	q->dropped = 0;
 	m->msgs_waiting++;
 	note_waiting(m);
 	return true;
+}
+
+static bool ctrlq_put(struct vm_mux *m, struct ctrlq *q, const char *head, size_t head_len,
+		      const char *rest, size_t rest_len, bool minor)
+{
+	return ctrlq_put_as(m, q, head, head_len, rest, rest_len, minor, false);
 }
 
 /* The head of q goes, unsent or written. */
@@ -253,7 +269,7 @@ static void ctrlq_pop(struct vm_mux *m, struct ctrlq *q, const char *session)
 	int k = session ? snprintf(head, sizeof head, "{\"session\":\"%s\",", session)
 			: snprintf(head, sizeof head, "{");
 	if (n > 1 && (size_t)n < sizeof buf)
-		ctrlq_put(m, q, head, (size_t)k, buf + 1, (size_t)n - 1, true);
+		ctrlq_put_as(m, q, head, (size_t)k, buf + 1, (size_t)n - 1, true, true);
 }
 
 /* An error message of vm_protocol_error_json() that is not fatal. */
@@ -696,7 +712,11 @@ static void reap(struct vm_mux *m)
 
 int vm_mux_writable(struct vm_mux *m)
 {
+	/* a burst of control messages (a crowd's joined and ready) leaves in
+	 * one pass, while the socket takes them */
 	int r = write_control(m);
+	for (int k = 1; r == 0 && k < CTRL_PER_PASS && !lws_partial_buffered(m->wsi); k++)
+		r = write_control(m);
 	if (r == 1)
 		r = write_frames(m);
 	if (r < 0)

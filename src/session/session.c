@@ -154,6 +154,7 @@ struct vm_session {
 	 * is copied through speech_buf) */
 	struct vm_speech *speech;
 	bool speech_held;
+	double speech_known_s; /* its phonemes were final up to here at the last feed */
 	struct {
 		char symbol[16];
 		double start_s, end_s;
@@ -1491,6 +1492,7 @@ static void on_speak(struct vm_session *s, void *conn, const cJSON *o, int64_t n
 	}
 	s->speech = sp;
 	s->speech_held = false;
+	s->speech_known_s = 0.0;
 	s->owner = *who;
 	for (size_t i = 0; i < s->n_cons; i++)
 		s->cons[i].frames = true;
@@ -1718,6 +1720,10 @@ static void speak_feed(struct vm_session *s)
 	if (!s->speech || s->state != RUNNING)
 		return;
 	s->last_input_ns = s->now_ns; /* synthesis is the input: never idle */
+	/* Read before taking the phonemes: every one final by then is taken
+	 * below (or held), so the frames wait for this, not for what the
+	 * synthesis thread has made since, which the scheduler has not got */
+	s->speech_known_s = vm_speech_phonemes_known_s(s->speech);
 	for (;;) {
 		if (!s->speech_held) {
 			struct vm_speech_phoneme ph;
@@ -1779,8 +1785,7 @@ static bool speak_waits(struct vm_session *s, double t)
 #ifdef VM_HAVE_SPEECH
 	double horizon = t + s->lookahead;
 	return s->speech && s->state == RUNNING &&
-	       ((s->speech_held && s->held.start_s <= horizon) ||
-		vm_speech_phonemes_known_s(s->speech) <= horizon);
+	       ((s->speech_held && s->held.start_s <= horizon) || s->speech_known_s <= horizon);
 #else
 	(void)s;
 	(void)t;

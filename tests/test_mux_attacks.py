@@ -483,11 +483,14 @@ def test_speak_audio_over_mux():
 
     async def plain(d):
         cs = [await Client.open(d.url(f"p{i}"), f"p{i}") for i in range(2)]
+        readies = []
         for c, text in zip(cs, TEXTS):
+            # in this order: the engine synthesises the texts as they came,
+            # and two sockets' messages may be read in either order
             await c.send({"type": "speak", "text": text, "pacing": "asap"})
+            readies.append(await c.next("ready", 60))
         out = []
-        for c in cs:
-            ready = await c.next("ready", 60)
+        for c, ready in zip(cs, readies):
             await c.next("ended", 60)
             out.append((ready["sample_rate"], b"".join(m for m in c.msgs if isinstance(m, bytes)),
                         c.frames()))

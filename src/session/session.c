@@ -1770,7 +1770,10 @@ static void speak_feed(struct vm_session *s)
 				errorf(s, s->producer, err == -ENOENT ? VM_ERR_BAD_FIELD : VM_ERR_UNSUPPORTED,
 				       "speak: %s", why);
 			end_audio(s, "error");
-		} else if (!s->speech_held && vm_speech_audio_ready(s->speech) == 0) {
+		} else if (!s->speech_held && vm_speech_audio_ready(s->speech) == 0 &&
+			   isinf(s->speech_known_s)) {
+			/* done before its phonemes were taken above: the last
+			 * one is in (else the next feed ends it) */
 			end_audio(s, "end");
 		}
 	}

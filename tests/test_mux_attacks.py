@@ -474,7 +474,7 @@ def test_speak_audio_over_mux():
     (binary messages: its sid, then s16le) equals byte for byte what the
     same speaks return on plain connections of a daemon that synthesised
     the same texts in the same order (espeak-ng carries state from one
-    text to the next), the first session's frames are equal too, the audio of media time t
+    text to the next), both sessions' frames are equal too, the audio of media time t
     leaves before the frame at t, and ended after the last audio.  Fails on
     a daemon that sends no speech audio over mux (before this change), mixes
     two sessions' audio, or sends it out of order."""
@@ -533,11 +533,11 @@ def test_speak_audio_over_mux():
         assert len(gf) == len(wf), (i, len(gf), len(wf))
         bad = [(g["seq"], g["w"][:3], w["w"][:3]) for g, w in zip(gf, wf)
                if g["w"] != w["w"] or g["seq"] != w["seq"]]
-        # The second text's last frames were seen to differ (23 of 147, from
-        # seq 124) in one run of several, its audio equal: the frames of a
-        # speak whose synthesis waited for another text are not yet
-        # reproducible (on plain connections too?): noted, not asserted.
-        assert i == 1 or not bad, (i, len(bad), bad[:3])
+        # (The second text's last frames differed now and then: its
+        # synthesis could end between the session's taking of phonemes and
+        # its look at whether it had ended, so its last phoneme was never
+        # taken; fixed in speak_feed.)
+        assert not bad, (i, len(bad), bad[:3])
         note(f"mux session {i}: {len(ga)} bytes of speech equal the plain connection's, "
              f"{len(gf) - len(bad)} of {len(gf)} frames equal")
 
